@@ -1,0 +1,41 @@
+# drill_env — every target sets itself up from nothing: a venv at .venv, the project installed into it.
+PY      := .venv/bin/python
+PIP     := .venv/bin/pip
+STAMP   := .venv/.installed-stamp
+# The CPU wheel of torch; pinning it first means the `rl` extra never pulls a multi-GB CUDA build.
+TORCH   := torch==2.13.0
+
+.PHONY: help venv demo test test-fast lint bench clean
+
+help:
+	@echo "make demo       set up .venv, then reproduce the paper's cases (results/)"
+	@echo "make test       set up .venv, then lint and run the full test suite"
+	@echo "make test-fast  tests without the slow reference-integrator checks"
+	@echo "make bench      speed benchmarks (fast kernel vs reference, env throughput, sweeps)"
+
+$(STAMP): pyproject.toml
+	test -x $(PY) || python3 -m venv .venv
+	$(PIP) install --quiet --upgrade pip
+	$(PIP) install --quiet "$(TORCH)"
+	$(PIP) install --quiet -e ".[dev,rl]"
+	touch $(STAMP)
+
+venv: $(STAMP)
+
+demo: $(STAMP)
+	$(PY) -m drill_env.demo
+
+lint: $(STAMP)
+	.venv/bin/ruff check .
+
+test: lint
+	$(PY) -m pytest -n 2 --dist loadgroup
+
+test-fast: $(STAMP)
+	$(PY) -m pytest -n 2 -m "not slow"
+
+bench: $(STAMP)
+	$(PY) benchmarks/bench_simulate.py
+
+clean:
+	rm -rf .venv results runs .pytest_cache .ruff_cache

@@ -1,0 +1,431 @@
+"""The fast integrator: one compiled kernel advancing a batch of independent drillstrings.
+
+Every user goes through :func:`advance` -- single simulations, gain sweeps, the env and the vector env.
+
+Equations (paper eq. 1-4), for each system b, nodal angles u (node 0 = table, node n = bit):
+
+    M u'' + alpha K u' + K u = F_t + F_b,
+    T_t = clip(T_cmd + K_p (w_ref - w_t) + K_i (w_ref t - theta_t), T_min, T_max)     (eq. 3 + feed-forward)
+    WOB = max(0, WOB_cmd + K_w (w_t - w_ref))                                           (eq. 4)
+    T_b = p [a1 + (a2 - a1) exp(-beta |w_b|)] WOB   while slipping in direction p = +-1   (eq. 2, slip)
+
+The stick phase of eq. (2) (|w_b| <= delta with |T| <= a2 WOB, T = (GJ/L_e)(u_{n-1} - u_n)) is treated as
+what it is physically, a held bit: w_b = 0 and the bit row is removed from the system. Instead of the
+tiny-step chatter of the literal model (see :mod:`drill_env.reference`), the kernel locates events inside
+a fixed RK4 step by re-integration (Illinois regula falsi):
+
+* slip -> stick: p w_b crosses zero; the bit is held unless |T| > a2 WOB and the free bit would accelerate
+  in the direction of T, in which case it slips on in that direction;
+* stick -> slip: |T| - a2 WOB crosses zero (and the free bit would accelerate in the direction of T).
+
+Friction parameters are per system: constants (Table 2, already scaled) or eq. (6) of the instantaneous
+WOB (clamped to the fitted 60-200 kN) times scale factors.
+
+Energy accumulators integrated with the state (for the energy-balance check): input work int T_t w_t dt,
+damping dissipation int v^T D v dt, friction dissipation int T_b w_b dt.
+
+Array layouts (all float64 unless noted), B systems, n_dof = n_elements + 1:
+
+* ``state`` (B, 2 n_dof + 3): u, v, then W_in, W_damp, W_fric;
+* ``phase`` (B,) int8: +1 / -1 slipping forward / backward, 0 stuck;
+* ``t`` (B,): time since the bit touched the rock, s (the PI reference angle is w_ref t);
+* ``ctrl`` (B, N_CTRL): columns ``C_*`` below, held over the call;
+* ``law`` (B, N_LAW): columns ``L_*`` below;
+* ``status`` (B,) int8: 0 ok, 1 non-finite state (the system is frozen from then on).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit, prange
+
+from .fe import FEModel
+from .params import EQ6_WOB_RANGE_KN
+
+# ctrl columns
+C_TORQUE_CMD, C_KP, C_KI, C_OMEGA_REF, C_WOB_CMD, C_KW, C_TORQUE_MIN, C_TORQUE_MAX = range(8)
+N_CTRL = 8
+# law columns: constants a1, a2, beta (used when L_USE_FIT == 0), flag, scale factors for the eq. (6) fit
+L_A1, L_A2, L_BETA, L_USE_FIT, L_SCALE_A1, L_SCALE_A2, L_SCALE_BETA = range(7)
+N_LAW = 7
+# recorded output channels
+(
+    O_TIME,
+    O_OMEGA_BIT,
+    O_OMEGA_TABLE,
+    O_TORQUE_TABLE,
+    O_TORQUE_BIT,
+    O_WOB,
+    O_STUCK,
+    O_ANGLE_ERROR,
+    O_TWIST,
+) = range(9)
+N_OUT = 9
+OUTPUT_NAMES = (
+    "t",
+    "omega_bit",
+    "omega_table",
+    "torque_table",
+    "torque_bit",
+    "wob",
+    "stuck",
+    "angle_error",
+    "twist",
+)
+N_ACC = 3  # W_in, W_damp, W_fric
+STATUS_OK, STATUS_NONFINITE = 0, 1
+
+_WOB_FIT_LO_KN, _WOB_FIT_HI_KN = EQ6_WOB_RANGE_KN
+_MAX_EVENTS_PER_STEP = 8
+_ROOT_ITERS = 40
+
+
+class StringPack:
+    """The FE string in the flat form the kernel takes (tridiagonal M factorized once)."""
+
+    def __init__(self, model: FEModel, stick_threshold: float):
+        n = model.n_dof
+        d = model.mass.diag.astype(np.float64)
+        e = model.mass.off.astype(np.float64)
+        cp = np.zeros(n)
+        inv = np.zeros(n)
+        inv[0] = 1.0 / d[0]
+        cp[0] = e[0] * inv[0] if n > 1 else 0.0
+        for i in range(1, n):
+            inv[i] = 1.0 / (d[i] - e[i - 1] * cp[i - 1])
+            cp[i] = e[i] * inv[i] if i < n - 1 else 0.0
+        self.n_dof = n
+        self.k_el = np.ascontiguousarray(model.element_stiffness, dtype=np.float64)
+        self.m_off = np.ascontiguousarray(e)
+        self.cp = cp
+        self.inv = inv
+        self.alpha = float(model.damping_alpha)
+        self.delta = float(stick_threshold)
+        self.m_diag = d
+        self.model = model
+
+
+# --------------------------------------------------------------------------------------------------
+# compiled pieces
+
+
+@njit(cache=True, inline="always")
+def _eq6(wob_kn):
+    w = min(max(wob_kn, _WOB_FIT_LO_KN), _WOB_FIT_HI_KN)
+    return 0.0119 + 2.034 / w, 0.1222 - 5.254 / w, 0.1 - 0.007 * (w / 100.0) ** -4.3
+
+
+@njit(cache=True)
+def _controls(y, t, c, lw, nd):
+    """Table torque (eq. 3), WOB (eq. 4) and the friction parameters at state y."""
+    wt = y[nd]
+    wref = c[C_OMEGA_REF]
+    tq = c[C_TORQUE_CMD] + c[C_KP] * (wref - wt) + c[C_KI] * (wref * t - y[0])
+    tq = min(max(tq, c[C_TORQUE_MIN]), c[C_TORQUE_MAX])
+    wob = max(0.0, c[C_WOB_CMD] + c[C_KW] * (wt - wref))
+    if lw[L_USE_FIT] != 0.0:
+        a1, a2, beta = _eq6(wob * 1e-3)
+        a1 *= lw[L_SCALE_A1]
+        a2 *= lw[L_SCALE_A2]
+        beta *= lw[L_SCALE_BETA]
+    else:
+        a1, a2, beta = lw[L_A1], lw[L_A2], lw[L_BETA]
+    return tq, wob, a1, a2, beta
+
+
+@njit(cache=True)
+def _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
+    """dy = f(t, y) for the given phase; returns (T_t, T_b). r, g: scratch of length n_dof."""
+    nd = k_el.shape[0] + 1
+    ne = nd - 1
+    tq, wob, a1, a2, beta = _controls(y, t, c, lw, nd)
+    vb = y[2 * nd - 1]
+    if phase != 0:
+        tb = phase * (a1 + (a2 - a1) * np.exp(-beta * abs(vb))) * wob
+    else:
+        tb = 0.0
+    # nodal forces r = F - D v - K u, element by element (s = element torque incl. damping)
+    for i in range(nd):
+        r[i] = 0.0
+    r[0] = tq
+    wdamp = 0.0
+    for e in range(ne):
+        dv = y[nd + e + 1] - y[nd + e]
+        s = k_el[e] * ((y[e + 1] - y[e]) + alpha * dv)
+        wdamp += alpha * k_el[e] * dv * dv
+        r[e] += s
+        r[e + 1] -= s
+    m = nd if phase != 0 else nd - 1  # stuck: the bit row is removed (u_n held, v_n = 0)
+    if phase != 0:
+        r[nd - 1] -= tb
+    # Thomas solve of M a = r on the first m rows (the forward sweep is shared by both sizes)
+    g[0] = r[0] * inv[0]
+    for i in range(1, m):
+        g[i] = (r[i] - m_off[i - 1] * g[i - 1]) * inv[i]
+    a_last = g[m - 1]
+    dy[nd + m - 1] = a_last
+    for i in range(m - 2, -1, -1):
+        a_last = g[i] - cp[i] * a_last
+        dy[nd + i] = a_last
+    if phase == 0:
+        dy[2 * nd - 1] = 0.0
+    for i in range(nd):
+        dy[i] = y[nd + i]
+    if phase == 0:
+        dy[nd - 1] = 0.0
+    dy[2 * nd] = tq * y[nd]
+    dy[2 * nd + 1] = wdamp
+    dy[2 * nd + 2] = tb * vb
+    return tq, tb
+
+
+@njit(cache=True)
+def _rk4(y0, t0, h, phase, c, lw, k_el, m_off, cp, inv, alpha, out, k1, k2, k3, k4, tmp, r, g):
+    ns = y0.shape[0]
+    _rhs(y0, t0, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
+    for i in range(ns):
+        tmp[i] = y0[i] + 0.5 * h * k1[i]
+    _rhs(tmp, t0 + 0.5 * h, phase, c, lw, k_el, m_off, cp, inv, alpha, k2, r, g)
+    for i in range(ns):
+        tmp[i] = y0[i] + 0.5 * h * k2[i]
+    _rhs(tmp, t0 + 0.5 * h, phase, c, lw, k_el, m_off, cp, inv, alpha, k3, r, g)
+    for i in range(ns):
+        tmp[i] = y0[i] + h * k3[i]
+    _rhs(tmp, t0 + h, phase, c, lw, k_el, m_off, cp, inv, alpha, k4, r, g)
+    for i in range(ns):
+        out[i] = y0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
+
+
+@njit(cache=True)
+def _string_torque(y, k_el):
+    """T = (GJ/L_e)(u_{n-1} - u_n): torque the string applies to the bit (eq. 2)."""
+    ne = k_el.shape[0]
+    return k_el[ne - 1] * (y[ne - 1] - y[ne])
+
+
+@njit(cache=True)
+def _event_g(y, t, phase, pslip, c, lw, k_el):
+    """Event function: slipping -> p w_b (zero when the bit stops); stuck -> |T| - a2 WOB (> 0 releases)."""
+    nd = k_el.shape[0] + 1
+    if phase != 0:
+        return pslip * y[2 * nd - 1]
+    tq, wob, a1, a2, beta = _controls(y, t, c, lw, nd)
+    return abs(_string_torque(y, k_el)) - a2 * wob
+
+
+@njit(cache=True)
+def _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
+    """Direction +-1 in which a bit at rest would break free, or 0 if it stays stuck."""
+    nd = k_el.shape[0] + 1
+    tq, wob, a1, a2, beta = _controls(y, t, c, lw, nd)
+    ts = _string_torque(y, k_el)
+    if abs(ts) <= a2 * wob:
+        return 0
+    p = 1 if ts > 0.0 else -1
+    _rhs(y, t, p, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g)
+    if p * dy[2 * nd - 1] > 0.0:
+        return p
+    return 0
+
+
+@njit(cache=True)
+def _outputs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, out, dy, r, g):
+    nd = k_el.shape[0] + 1
+    tq, tb = _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g)
+    tqc, wob, a1, a2, beta = _controls(y, t, c, lw, nd)
+    if phase == 0:
+        ts = _string_torque(y, k_el)
+        lim = a2 * wob
+        tb = min(max(ts, -lim), lim)
+    out[O_TIME] = t
+    out[O_OMEGA_BIT] = y[2 * nd - 1]
+    out[O_OMEGA_TABLE] = y[nd]
+    out[O_TORQUE_TABLE] = tq
+    out[O_TORQUE_BIT] = tb
+    out[O_WOB] = wob
+    out[O_STUCK] = 1.0 if phase == 0 else 0.0
+    out[O_ANGLE_ERROR] = c[C_OMEGA_REF] * t - y[0]
+    out[O_TWIST] = y[0] - y[nd - 1]
+
+
+@njit(cache=True)
+def _advance_one(y, phase, t, n_steps, dt, c, lw, k_el, m_off, cp, inv, alpha, rec, rec_every, work):
+    """Advance one system by n_steps fixed steps of dt, handling stick/slip events. Returns (phase, t, ok)."""
+    ns = y.shape[0]
+    nd = k_el.shape[0] + 1
+    k1 = work[0]
+    k2 = work[1]
+    k3 = work[2]
+    k4 = work[3]
+    tmp = work[4]
+    y1 = work[5]
+    ylo = work[6]
+    r = work[7]
+    g = work[8]
+    nrec = 0
+    for step in range(n_steps):
+        remaining = dt
+        for _ev in range(_MAX_EVENTS_PER_STEP):
+            if phase == 0:
+                p = _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
+                if p != 0:
+                    phase = p
+            pslip = phase
+            g0 = _event_g(y, t, phase, pslip, c, lw, k_el)
+            _rk4(y, t, remaining, phase, c, lw, k_el, m_off, cp, inv, alpha, y1, k1, k2, k3, k4, tmp, r, g)
+            g1 = _event_g(y1, t + remaining, phase, pslip, c, lw, k_el)
+            crossed = (g1 < 0.0) if phase != 0 else (g0 <= 0.0 and g1 > 0.0)
+            if not crossed:
+                for i in range(ns):
+                    y[i] = y1[i]
+                t += remaining
+                break
+            # locate the event time h in (0, remaining] by Illinois regula falsi on re-integrated steps
+            a, fa = 0.0, g0
+            b, fb = remaining, g1
+            side = 0
+            h = b
+            for _it in range(_ROOT_ITERS):
+                h = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
+                if not (a < h < b):
+                    h = 0.5 * (a + b)
+                _rk4(y, t, h, phase, c, lw, k_el, m_off, cp, inv, alpha, ylo, k1, k2, k3, k4, tmp, r, g)
+                fh = _event_g(ylo, t + h, phase, pslip, c, lw, k_el)
+                if (fh < 0.0) == (fb < 0.0):
+                    b, fb = h, fh
+                    if side == -1:
+                        fa *= 0.5
+                    side = -1
+                else:
+                    a, fa = h, fh
+                    if side == 1:
+                        fb *= 0.5
+                    side = 1
+                if b - a < 1e-9 or fh == 0.0:
+                    break
+            # land just past the event: integrate to b (the side where the event has happened)
+            _rk4(y, t, b, phase, c, lw, k_el, m_off, cp, inv, alpha, ylo, k1, k2, k3, k4, tmp, r, g)
+            for i in range(ns):
+                y[i] = ylo[i]
+            t += b
+            remaining -= b
+            if phase != 0:
+                y[2 * nd - 1] = 0.0  # the bit has come to rest
+                phase = _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
+            else:
+                p = _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
+                if p != 0:
+                    phase = p
+            if remaining <= 1e-12:
+                break
+        finite = True
+        for i in range(ns):
+            if not np.isfinite(y[i]):
+                finite = False
+        if not finite:
+            return phase, t, False
+        if rec_every > 0 and (step + 1) % rec_every == 0:
+            _outputs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, rec[nrec], k1, r, g)
+            nrec += 1
+    return phase, t, True
+
+
+@njit(cache=True)
+def _advance_range(lo, hi, state, phase, t, status, ctrl, law, k_el, m_off, cp, inv, alpha, dt, n_steps,
+                   rec, rec_every):
+    ns = state.shape[1]
+    work = np.empty((9, ns))
+    for b in range(lo, hi):
+        if status[b] != STATUS_OK:
+            continue
+        ph, tb, ok = _advance_one(state[b], phase[b], t[b], n_steps, dt, ctrl[b], law[b], k_el, m_off, cp,
+                                  inv, alpha, rec[b], rec_every, work)
+        phase[b] = ph
+        t[b] = tb
+        if not ok:
+            status[b] = STATUS_NONFINITE
+
+
+@njit(cache=True)
+def _advance_serial(state, phase, t, status, ctrl, law, k_el, m_off, cp, inv, alpha, dt, n_steps, rec,
+                    rec_every):
+    _advance_range(0, state.shape[0], state, phase, t, status, ctrl, law, k_el, m_off, cp, inv, alpha, dt,
+                   n_steps, rec, rec_every)
+
+
+@njit(cache=True, parallel=True)
+def _advance_parallel(state, phase, t, status, ctrl, law, k_el, m_off, cp, inv, alpha, dt, n_steps, rec,
+                      rec_every, n_chunks):
+    nb = state.shape[0]
+    for ch in prange(n_chunks):
+        lo = ch * nb // n_chunks
+        hi = (ch + 1) * nb // n_chunks
+        _advance_range(lo, hi, state, phase, t, status, ctrl, law, k_el, m_off, cp, inv, alpha, dt,
+                       n_steps, rec, rec_every)
+
+
+@njit(cache=True)
+def _outputs_batch(state, phase, t, ctrl, law, k_el, m_off, cp, inv, alpha, out):
+    ns = state.shape[1]
+    nd = k_el.shape[0] + 1
+    dy = np.empty(ns)
+    r = np.empty(nd)
+    g = np.empty(nd)
+    for b in range(state.shape[0]):
+        _outputs(state[b], t[b], phase[b], ctrl[b], law[b], k_el, m_off, cp, inv, alpha, out[b], dy, r, g)
+
+
+# --------------------------------------------------------------------------------------------------
+# Python API
+
+_EMPTY_REC = np.zeros((1, 1, N_OUT))
+PARALLEL_MIN_BATCH = 32
+
+
+def advance(
+    sp: StringPack,
+    state: np.ndarray,
+    phase: np.ndarray,
+    t: np.ndarray,
+    status: np.ndarray,
+    ctrl: np.ndarray,
+    law: np.ndarray,
+    dt: float,
+    n_steps: int,
+    rec: np.ndarray | None = None,
+    rec_every: int = 0,
+    parallel: bool | None = None,
+) -> None:
+    """Advance every system in place by ``n_steps`` steps of ``dt`` seconds with ``ctrl`` held.
+
+    With ``rec`` of shape (B, n_steps // rec_every, N_OUT) and ``rec_every`` > 0, the outputs
+    (``OUTPUT_NAMES``) are written every ``rec_every`` steps. Systems whose ``status`` is not 0 are skipped.
+    """
+    nb = state.shape[0]
+    if rec is None or rec_every <= 0:
+        rec_arr, rec_every = np.zeros((nb, 0, N_OUT)), 0
+    else:
+        rec_arr = rec
+    if parallel is None:
+        parallel = nb >= PARALLEL_MIN_BATCH
+    if parallel:
+        from numba import get_num_threads
+
+        n_chunks = min(nb, 8 * get_num_threads())
+        _advance_parallel(state, phase, t, status, ctrl, law, sp.k_el, sp.m_off, sp.cp, sp.inv, sp.alpha,
+                          dt, n_steps, rec_arr, rec_every, n_chunks)
+    else:
+        _advance_serial(state, phase, t, status, ctrl, law, sp.k_el, sp.m_off, sp.cp, sp.inv, sp.alpha, dt,
+                        n_steps, rec_arr, rec_every)
+
+
+def outputs(sp: StringPack, state, phase, t, ctrl, law, out: np.ndarray | None = None) -> np.ndarray:
+    """Outputs (``OUTPUT_NAMES``) of every system at its current state, shape (B, N_OUT)."""
+    if out is None:
+        out = np.empty((state.shape[0], N_OUT))
+    _outputs_batch(state, phase, t, ctrl, law, sp.k_el, sp.m_off, sp.cp, sp.inv, sp.alpha, out)
+    return out
+
+
+def n_state(n_dof: int) -> int:
+    return 2 * n_dof + N_ACC

@@ -1,0 +1,375 @@
+"""Simulation: scenarios + controllers (one or a batch) -> trajectories -> metrics.
+
+Sweeps, the CLI and the demo all go through :func:`simulate`. Two integrators behind one API:
+``"fast"`` (the compiled batched kernel, :mod:`drill_env.kernel`) and ``"reference"`` (scipy, literal,
+:mod:`drill_env.reference`).
+
+CLI::
+
+    python -m drill_env.simulate --wob-kn 120 --rpm 100 --kp 675 --ki 175 [--kw 1.4] [--t-end 100]
+                                 [--integrator fast|reference] [--json] [--plot out.png]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import sys
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from . import kernel
+from .fe import FEModel, assemble
+from .metrics import METRIC_NAMES, compute
+from .params import RAD_S_TO_RPM, BitRockLaw, Controller, DrillString, Scenario
+
+#: Default fixed step of the fast kernel, s, and the default sampling interval of trajectories, s.
+DEFAULT_DT = 0.002
+DEFAULT_SAMPLE_DT = 0.01
+#: Systems per kernel call when only metrics are kept (bounds the memory of recorded samples).
+METRICS_CHUNK = 256
+
+
+@dataclass
+class Trajectories:
+    """Sampled outputs of a batch of runs: ``t`` (n,), every channel (B, n) (see kernel.OUTPUT_NAMES)."""
+
+    t: np.ndarray
+    channels: dict[str, np.ndarray]
+    omega_ref: np.ndarray  #: (B,) rad/s
+    wob_ref: np.ndarray  #: (B,) N
+    status: np.ndarray  #: (B,) 0 = ok
+    energy: dict[str, np.ndarray] = field(default_factory=dict)  #: W_in, W_damp, W_fric, E_kin, E_strain at end
+    wall_s: float = 0.0
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        return self.t if key == "t" else self.channels[key]
+
+    def metrics(self, tau: float = 0.0, dt_window: float | None = 100.0) -> dict[str, np.ndarray]:
+        return compute(self, self.omega_ref, self.wob_ref, tau=tau, dt_window=dt_window)
+
+
+@dataclass
+class Problem:
+    """A batch of runs resolved into the kernel's arrays (one string shared by the batch)."""
+
+    string: DrillString
+    model: FEModel
+    law: BitRockLaw
+    scenarios: list[Scenario]
+    controllers: list[Controller]
+    ctrl: np.ndarray
+    law_rows: np.ndarray
+
+    @property
+    def size(self) -> int:
+        return len(self.scenarios)
+
+
+def _broadcast(scenarios, controllers) -> tuple[list[Scenario], list[Controller]]:
+    sc = [scenarios] if isinstance(scenarios, Scenario) else list(scenarios)
+    co = [controllers] if isinstance(controllers, Controller) else list(controllers)
+    if len(sc) == 1 and len(co) > 1:
+        sc = sc * len(co)
+    if len(co) == 1 and len(sc) > 1:
+        co = co * len(sc)
+    if len(sc) != len(co):
+        raise ValueError(f"got {len(sc)} scenarios and {len(co)} controllers; give one of each or equal counts")
+    if not sc:
+        raise ValueError("nothing to simulate: the batch is empty")
+    return sc, co
+
+
+def ctrl_row(scenario: Scenario, controller: Controller) -> np.ndarray:
+    row = np.empty(kernel.N_CTRL)
+    row[kernel.C_TORQUE_CMD] = controller.torque_cmd
+    row[kernel.C_KP] = controller.kp
+    row[kernel.C_KI] = controller.ki
+    row[kernel.C_OMEGA_REF] = scenario.omega_ref
+    row[kernel.C_WOB_CMD] = scenario.wob_ref
+    row[kernel.C_KW] = controller.kw
+    row[kernel.C_TORQUE_MIN] = controller.torque_min
+    row[kernel.C_TORQUE_MAX] = controller.torque_max
+    return row
+
+
+def law_row(law: BitRockLaw, wob_kn: float, dynamic_wob: bool) -> np.ndarray:
+    row = np.empty(kernel.N_LAW)
+    a1, a2, beta = law.coefficients(wob_kn, dynamic_wob)
+    row[kernel.L_A1], row[kernel.L_A2], row[kernel.L_BETA] = a1, a2, beta
+    row[kernel.L_USE_FIT] = 1.0 if law.uses_fit(wob_kn, dynamic_wob) else 0.0
+    row[kernel.L_SCALE_A1], row[kernel.L_SCALE_A2], row[kernel.L_SCALE_BETA] = (
+        law.scale_a1,
+        law.scale_a2,
+        law.scale_beta,
+    )
+    return row
+
+
+def make_problem(scenarios, controllers, string: DrillString | None = None, law: BitRockLaw | None = None):
+    string = string or DrillString()
+    law = law or BitRockLaw()
+    sc, co = _broadcast(scenarios, controllers)
+    ctrl = np.array([ctrl_row(s, c) for s, c in zip(sc, co, strict=True)])
+    laws = np.array([law_row(law, s.wob_kn, c.dynamic_wob) for s, c in zip(sc, co, strict=True)])
+    return Problem(string, assemble(string), law, sc, co, ctrl, laws)
+
+
+def initial_state(n_dof: int, initial_rpm: np.ndarray | float, batch: int | None = None):
+    """Untwisted string rotating freely at ``initial_rpm`` (section 4.1): (state, phase, t)."""
+    w0 = np.atleast_1d(np.asarray(initial_rpm, dtype=float)) / RAD_S_TO_RPM
+    if batch is not None and w0.size == 1:
+        w0 = np.full(batch, w0[0])
+    nb = w0.size
+    state = np.zeros((nb, kernel.n_state(n_dof)))
+    state[:, n_dof : 2 * n_dof] = w0[:, None]
+    phase = np.where(w0 > 0.0, 1, 0).astype(np.int8)
+    return state, phase, np.zeros(nb)
+
+
+def _steps(t_end: float, dt: float, sample_dt: float) -> tuple[int, int]:
+    rec_every = round(sample_dt / dt)
+    if rec_every < 1 or not math.isclose(rec_every * dt, sample_dt, rel_tol=1e-9):
+        raise ValueError(f"sample_dt = {sample_dt} s must be a whole multiple of dt = {dt} s")
+    n_rec = round(t_end / sample_dt)
+    if not math.isclose(n_rec * sample_dt, t_end, rel_tol=1e-9):
+        raise ValueError(f"t_end = {t_end} s must be a whole multiple of sample_dt = {sample_dt} s")
+    return n_rec * rec_every, rec_every
+
+
+def _run_fast(prob: Problem, lo: int, hi: int, t_end: float, dt: float, sample_dt: float):
+    sp = kernel.StringPack(prob.model, prob.law.stick_threshold)
+    nb = hi - lo
+    state, phase, t = initial_state(sp.n_dof, [s.initial_rpm for s in prob.scenarios[lo:hi]])
+    status = np.zeros(nb, dtype=np.int8)
+    ctrl = np.ascontiguousarray(prob.ctrl[lo:hi])
+    law = np.ascontiguousarray(prob.law_rows[lo:hi])
+    n_steps, rec_every = _steps(t_end, dt, sample_dt)
+    rec = np.empty((nb, n_steps // rec_every + 1, kernel.N_OUT))
+    kernel.outputs(sp, state, phase, t, ctrl, law, out=rec[:, 0, :])
+    t0 = time.perf_counter()
+    kernel.advance(sp, state, phase, t, status, ctrl, law, dt, n_steps, rec[:, 1:, :], rec_every)
+    wall = time.perf_counter() - t0
+    return state, status, rec, wall
+
+
+def _pack(prob: Problem, lo: int, hi: int, rec: np.ndarray, status, state, wall) -> Trajectories:
+    n = prob.model.n_dof
+    ch = {name: rec[:, :, i] for i, name in enumerate(kernel.OUTPUT_NAMES) if name != "t"}
+    u, v = state[:, :n], state[:, n : 2 * n]
+    energy = {
+        "W_in": state[:, 2 * n],
+        "W_damp": state[:, 2 * n + 1],
+        "W_fric": state[:, 2 * n + 2],
+        "E_kin": prob.model.kinetic_energy(v),
+        "E_strain": prob.model.strain_energy(u),
+    }
+    return Trajectories(
+        t=rec[0, :, kernel.O_TIME].copy(),
+        channels=ch,
+        omega_ref=np.array([s.omega_ref for s in prob.scenarios[lo:hi]]),
+        wob_ref=np.array([s.wob_ref for s in prob.scenarios[lo:hi]]),
+        status=status,
+        energy=energy,
+        wall_s=wall,
+    )
+
+
+def simulate(
+    scenarios: Scenario | Sequence[Scenario] = Scenario(),
+    controllers: Controller | Sequence[Controller] = Controller(),
+    *,
+    string: DrillString | None = None,
+    law: BitRockLaw | None = None,
+    t_end: float | None = None,
+    integrator: str = "fast",
+    dt: float = DEFAULT_DT,
+    sample_dt: float = DEFAULT_SAMPLE_DT,
+    rtol: float = 1e-3,
+) -> Trajectories:
+    """Simulate one run or a batch (scenarios and controllers broadcast against each other).
+
+    ``t_end`` defaults to the scenarios' horizon (they must share it). ``integrator`` is ``"fast"``
+    (kernel, fixed step ``dt``) or ``"reference"`` (scipy RK45 at ``rtol``). Outputs are sampled every
+    ``sample_dt`` seconds from t = 0.
+    """
+    prob = make_problem(scenarios, controllers, string, law)
+    t_end = _horizon(prob, t_end)
+    if integrator == "fast":
+        state, status, rec, wall = _run_fast(prob, 0, prob.size, t_end, dt, sample_dt)
+        return _pack(prob, 0, prob.size, rec, status, state, wall)
+    if integrator == "reference":
+        return _run_reference(prob, t_end, sample_dt, rtol)
+    raise ValueError(f"integrator = {integrator!r} is not allowed; allowed: 'fast', 'reference'")
+
+
+def simulate_metrics(
+    scenarios: Scenario | Sequence[Scenario],
+    controllers: Controller | Sequence[Controller],
+    *,
+    string: DrillString | None = None,
+    law: BitRockLaw | None = None,
+    t_end: float | None = None,
+    dt: float = DEFAULT_DT,
+    sample_dt: float = DEFAULT_SAMPLE_DT,
+    chunk: int = METRICS_CHUNK,
+    progress=None,
+) -> dict[str, np.ndarray]:
+    """Metrics (``METRIC_NAMES``, plus ``status``) of a large batch with the fast kernel, in chunks.
+
+    ``progress``, if given, is called with the number of runs finished after each chunk.
+    """
+    prob = make_problem(scenarios, controllers, string, law)
+    t_end = _horizon(prob, t_end)
+    out = {name: np.empty(prob.size) for name in METRIC_NAMES}
+    out["status"] = np.zeros(prob.size, dtype=np.int8)
+    for lo in range(0, prob.size, chunk):
+        hi = min(lo + chunk, prob.size)
+        state, status, rec, wall = _run_fast(prob, lo, hi, t_end, dt, sample_dt)
+        m = _pack(prob, lo, hi, rec, status, state, wall).metrics(dt_window=t_end)
+        for name in METRIC_NAMES:
+            out[name][lo:hi] = m[name]
+        out["status"][lo:hi] = status
+        if progress is not None:
+            progress(hi - lo)
+    return out
+
+
+def _horizon(prob: Problem, t_end: float | None) -> float:
+    if t_end is None:
+        horizons = {s.t_end for s in prob.scenarios}
+        if len(horizons) != 1:
+            raise ValueError(f"scenarios have different horizons {sorted(horizons)}; pass t_end")
+        t_end = horizons.pop()
+    if not (math.isfinite(t_end) and t_end > 0):
+        raise ValueError(f"t_end = {t_end!r} s is out of range; allowed: (0, inf) s")
+    return float(t_end)
+
+
+def _run_reference(prob: Problem, t_end: float, sample_dt: float, rtol: float) -> Trajectories:
+    from .reference import FrictionSpec, ReferenceModel, held_inputs, integrate
+
+    n = prob.model.n_dof
+    n_rec = round(t_end / sample_dt)
+    t_eval = np.linspace(0.0, n_rec * sample_dt, n_rec + 1)
+    rec = np.empty((prob.size, n_rec + 1, kernel.N_OUT))
+    finals = np.empty((prob.size, kernel.n_state(n)))
+    status = np.zeros(prob.size, dtype=np.int8)
+    t0 = time.perf_counter()
+    for b, (sc, co) in enumerate(zip(prob.scenarios, prob.controllers, strict=True)):
+        fric = FrictionSpec.from_law(prob.law, sc.wob_kn, co.dynamic_wob)
+        ref = ReferenceModel(prob.model, prob.law.stick_threshold, fric)
+        inp = held_inputs(sc, co)
+        y0, _, _ = initial_state(n, sc.initial_rpm)
+        sol = integrate(ref, y0[0], 0.0, t_eval[-1], inp, t_eval=t_eval, rtol=rtol)
+        for k in range(sol.t.size):
+            o = ref.outputs(sol.t[k], sol.y[:, k], inp)
+            rec[b, k] = [o[name] for name in kernel.OUTPUT_NAMES]
+        finals[b] = sol.y[:, -1]
+    wall = time.perf_counter() - t0
+    return _pack(prob, 0, prob.size, rec, status, finals, wall)
+
+
+# --------------------------------------------------------------------------------------------------
+# CLI
+
+
+def warm_up() -> None:
+    """Compile (or load from cache) the kernel so that timings exclude compilation."""
+    simulate(Scenario(t_end=0.02), Controller(), t_end=0.02)
+
+
+def _positive(name: str, lo: float, hi: float, open_lo: bool = False):
+    def parse(text: str) -> float:
+        try:
+            x = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"{name} must be a number, got {text!r}") from None
+        if not math.isfinite(x) or x < lo or x > hi or (open_lo and x == lo):
+            b = "(" if open_lo else "["
+            raise argparse.ArgumentTypeError(f"{name} = {text} is out of range; allowed: {b}{lo:g}, {hi:g}]")
+        return x
+
+    return parse
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="python -m drill_env.simulate",
+        description=(
+            "Simulate the PI-controlled drillstring of Monteiro & Trindade (2017) and print its metrics. "
+            "Defaults are the paper's Figure 6 case (120 kN, 100 rpm, Kp 200 N m s, Ki 100 N m, 100 s, "
+            "starting from free rotation at 70 rpm)."
+        ),
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument("--wob-kn", type=_positive("--wob-kn", 60, 200), default=120.0,
+                   help="target weight on bit WOB_ref, kN (eq. 6 is fitted for 60-200 kN)")
+    p.add_argument("--rpm", type=_positive("--rpm", 0, 1000, True), default=100.0,
+                   help="target rotary speed omega_ref, rpm")
+    p.add_argument("--kp", type=_positive("--kp", 0, 1e6), default=200.0, help="proportional gain K_p, N m s")
+    p.add_argument("--ki", type=_positive("--ki", 0, 1e6), default=100.0, help="integral gain K_i, N m")
+    p.add_argument("--kw", type=_positive("--kw", 0, 1e3), default=0.0,
+                   help="dynamic-WOB gain K_w of eq. (4), kN s/rad (0 = constant WOB)")
+    p.add_argument("--t-end", type=_positive("--t-end", 0, 1e5, True), default=100.0, help="horizon, s")
+    p.add_argument("--initial-rpm", type=_positive("--initial-rpm", 0, 1000), default=70.0,
+                   help="speed of the free-rotating string when the bit touches the rock, rpm")
+    p.add_argument("--integrator", choices=("fast", "reference"), default="fast",
+                   help="compiled kernel, or the slow literal scipy solve_ivp (RK45, rtol 1e-3)")
+    p.add_argument("--json", action="store_true", help="print one JSON object instead of a table")
+    p.add_argument("--plot", metavar="PNG", help="write a Figure 6-style plot (speeds and torques vs time)")
+    return p
+
+
+def run_cli(argv: Sequence[str] | None = None) -> dict:
+    args = build_parser().parse_args(argv)
+    try:
+        scenario = Scenario(wob_kn=args.wob_kn, rpm=args.rpm, initial_rpm=args.initial_rpm, t_end=args.t_end)
+        controller = Controller(kp=args.kp, ki=args.ki, kw_kns=args.kw)
+        if args.integrator == "fast":
+            warm_up()
+        sample_dt = DEFAULT_SAMPLE_DT if args.t_end >= DEFAULT_SAMPLE_DT else args.t_end
+        traj = simulate(scenario, controller, t_end=args.t_end, integrator=args.integrator,
+                        sample_dt=sample_dt, dt=min(DEFAULT_DT, sample_dt))
+    except (ValueError, RuntimeError) as exc:
+        print(f"error: {exc}", file=sys.stderr)
+        sys.exit(2)
+    m = {k: float(v[0]) for k, v in traj.metrics(dt_window=args.t_end).items()}
+    result = {
+        **m,
+        "status": "ok" if traj.status[0] == 0 else "non-finite state",
+        "wob_kn": args.wob_kn,
+        "rpm": args.rpm,
+        "kp": args.kp,
+        "ki": args.ki,
+        "kw_kns": args.kw,
+        "t_end": args.t_end,
+        "integrator": args.integrator,
+        "wall_s": traj.wall_s,
+    }
+    if args.plot:
+        from .render import plot_response
+
+        plot_response(traj, args.plot, title=(
+            f"WOB {args.wob_kn:g} kN, {args.rpm:g} rpm, Kp {args.kp:g}, Ki {args.ki:g}, Kw {args.kw:g}"
+            f" -- J = {100 * m['J']:.1f} %"))
+        result["plot"] = args.plot
+    if args.json:
+        print(json.dumps(result))
+    else:
+        print(f"{'metric':<18} value")
+        print(f"{'J (%)':<18} {100 * m['J']:.2f}")
+        for k in METRIC_NAMES[1:]:
+            print(f"{k:<18} {m[k]:.4g}")
+        print(f"{'wall_s':<18} {traj.wall_s:.4f}")
+        if args.plot:
+            print(f"plot written to {args.plot}")
+    return result
+
+
+if __name__ == "__main__":
+    run_cli()
