@@ -17,7 +17,7 @@ $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
 	$(PIP) install --quiet --upgrade pip
 	$(PIP) install --quiet "$(TORCH)"
-	$(PIP) install --quiet -e ".[dev,rl]"
+	$(PIP) install --quiet -e ".[dev,rl,cluster]"
 	touch $(STAMP)
 
 venv: $(STAMP)
