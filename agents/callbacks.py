@@ -1,0 +1,173 @@
+"""SB3 callbacks of ``train.py``: evaluation on the paper scenario (drill_env.metrics) and a clean Ctrl-C."""
+
+from __future__ import annotations
+
+import json
+import math
+import signal
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from stable_baselines3.common.callbacks import BaseCallback
+
+from drill_env.metrics import METRIC_NAMES
+
+#: Trajectory channels an episode records for drill_env.metrics.compute (info keys of the env).
+TRAJ_KEYS = ("t", "omega_bit", "torque_table", "wob", "stuck")
+
+
+def run_episode(env, policy, seed: int | None = None, deterministic: bool = True) -> dict[str, np.ndarray]:
+    """Roll one episode of a single (non-vector) env; the trajectory (t = 0 included) as arrays.
+
+    ``policy`` has SB3's ``predict(obs, state, episode_start, deterministic)``.
+    """
+    obs, info = env.reset(seed=seed)
+    rows = {k: [info[k]] for k in TRAJ_KEYS} if all(k in info for k in TRAJ_KEYS) else {k: [] for k in TRAJ_KEYS}
+    rewards = []
+    state = None
+    start = np.ones(1, dtype=bool)
+    while True:
+        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=deterministic)
+        start = np.zeros(1, dtype=bool)
+        obs, reward, terminated, truncated, info = env.step(action)
+        rewards.append(reward)
+        for k in TRAJ_KEYS:
+            rows[k].append(info[k])
+        if terminated or truncated:
+            break
+    traj = {k: np.asarray(v, dtype=float) for k, v in rows.items()}
+    traj["reward"] = np.asarray(rewards, dtype=float)
+    traj["terminated"] = np.asarray(bool(terminated))
+    return traj
+
+
+def episode_metrics(traj: dict[str, np.ndarray], omega_ref: float, wob_ref: float) -> dict[str, float]:
+    """drill_env.metrics on a recorded episode (J over the whole episode)."""
+    from drill_env.metrics import compute
+
+    t = traj["t"]
+    m = compute(traj, omega_ref, wob_ref, dt_window=float(t[-1] - t[0]))
+    return {k: float(m[k]) for k in METRIC_NAMES}
+
+
+class _PolicyOnRaw:
+    """predict() on raw observations of a model trained behind VecNormalize."""
+
+    def __init__(self, model):
+        self.model = model
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        vn = self.model.get_vec_normalize_env()
+        x = np.asarray(obs, dtype=np.float32)
+        if vn is not None:
+            x = vn.normalize_obs(x)
+        return self.model.predict(x, state=state, episode_start=episode_start, deterministic=deterministic)
+
+
+class PaperEvalCallback(BaseCallback):
+    """Every ``eval_freq`` env steps, run the paper scenario and log drill_env.metrics to TensorBoard.
+
+    Logged under ``eval/`` (J as a fraction and ``eval/J_percent``, stick fraction, max bit rpm, mean WOB,
+    ROP ratio, ...), with a TensorBoard custom-scalars layout grouping them. Saves the model with the
+    lowest eval J as ``best_model.zip`` (and its VecNormalize statistics as ``best_vecnormalize.pkl``),
+    its metrics in ``best.json``.
+    """
+
+    def __init__(self, eval_env, eval_freq: int, run_root: Path, n_episodes: int = 1, seed: int = 0,
+                 verbose: int = 0):
+        super().__init__(verbose)
+        self.eval_env = eval_env
+        self.eval_freq = int(eval_freq)
+        self.root = Path(run_root)
+        self.n_episodes = int(n_episodes)
+        self.seed = seed
+        self.best_j = math.inf
+        self._last_eval = None
+        self._layout_done = False
+        best = self.root / "best.json"
+        if best.is_file():
+            try:
+                self.best_j = float(json.loads(best.read_text())["J"])
+            except (ValueError, KeyError):
+                pass
+
+    def _on_training_start(self) -> None:
+        self._last_eval = self.num_timesteps
+
+    def _add_layout(self) -> None:
+        if self._layout_done:
+            return
+        self._layout_done = True
+        from stable_baselines3.common.logger import TensorBoardOutputFormat
+
+        for fmt in self.logger.output_formats:
+            if isinstance(fmt, TensorBoardOutputFormat):
+                fmt.writer.add_custom_scalars({
+                    "drill (paper scenario)": {
+                        "J and stick fraction": ["Multiline", ["eval/J", "eval/stick_fraction"]],
+                        "mean WOB (kN)": ["Multiline", ["eval/mean_wob_kn"]],
+                        "ROP ratio": ["Multiline", ["eval/rop_ratio"]],
+                        "max bit rpm": ["Multiline", ["eval/max_bit_rpm"]],
+                    }
+                })
+
+    def evaluate(self) -> dict[str, float]:
+        env = self.eval_env.unwrapped
+        policy = _PolicyOnRaw(self.model)
+        ms = []
+        for ep in range(self.n_episodes):
+            traj = run_episode(self.eval_env, policy, seed=self.seed + ep)
+            ms.append(episode_metrics(traj, env.omega_ref, env.wob_ref))
+        return {k: float(np.mean([m[k] for m in ms])) for k in METRIC_NAMES}
+
+    def _on_step(self) -> bool:
+        if self.num_timesteps - self._last_eval < self.eval_freq:
+            return True
+        self._last_eval = self.num_timesteps
+        self._add_layout()
+        m = self.evaluate()
+        for k, v in m.items():
+            self.logger.record(f"eval/{k}", v)
+        self.logger.record("eval/J_percent", 100.0 * m["J"])
+        if m["J"] < self.best_j:
+            self.best_j = m["J"]
+            self.model.save(self.root / "best_model.zip")
+            vn = self.model.get_vec_normalize_env()
+            if vn is not None:
+                vn.save(str(self.root / "best_vecnormalize.pkl"))
+            (self.root / "best.json").write_text(json.dumps({**m, "num_timesteps": int(self.num_timesteps)}))
+        self.logger.record("eval/best_J", self.best_j)
+        if self.verbose:
+            print(f"[eval] {self.num_timesteps} steps: J = {100 * m['J']:.2f} %  (best {100 * self.best_j:.2f} %)"
+                  f"  mean WOB {m['mean_wob_kn']:.1f} kN  ROP ratio {m['rop_ratio']:.3f}", flush=True)
+        self.logger.dump(self.num_timesteps)
+        return True
+
+
+class StopOnSignal(BaseCallback):
+    """Turn the first SIGINT (Ctrl-C) into a clean stop of ``learn()``; a second one interrupts at once."""
+
+    def __init__(self, signals: tuple[int, ...] = (signal.SIGINT,)):
+        super().__init__(0)
+        self.stop_requested = False
+        self._signals = signals
+        self._previous: dict[int, Any] = {}
+
+    def install(self) -> StopOnSignal:
+        for s in self._signals:
+            self._previous[s] = signal.signal(s, self._handler)
+        return self
+
+    def uninstall(self) -> None:
+        for s, h in self._previous.items():
+            signal.signal(s, h)
+        self._previous.clear()
+
+    def _handler(self, signum, frame) -> None:
+        if self.stop_requested:
+            raise KeyboardInterrupt
+        self.stop_requested = True
+
+    def _on_step(self) -> bool:
+        return not self.stop_requested
