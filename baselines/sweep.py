@@ -816,10 +816,27 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
     )
 
 
+def _join_negative_ranges(argv: list[str]) -> list[str]:
+    """``--kp -5:10:3`` -> ``--kp=-5:10:3``: argparse would take ``-5:10:3`` for an option and say
+    "expected one argument"; joined, a negative gain gets the range error."""
+    out: list[str] = []
+    i = 0
+    while i < len(argv):
+        a = argv[i]
+        nxt = argv[i + 1] if i + 1 < len(argv) else ""
+        if a in ("--kp", "--ki") and nxt[:1] == "-" and (nxt[1:2].isdigit() or nxt[1:2] == "."):
+            out.append(f"{a}={nxt}")
+            i += 2
+            continue
+        out.append(a)
+        i += 1
+    return out
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """The CLI; returns the exit code (0 ok, 1 run failed, 2 bad arguments, 130 interrupted)."""
     argv = list(sys.argv[1:] if argv is None else argv)
-    args = build_parser().parse_args(argv)
+    args = build_parser().parse_args(_join_negative_ranges(argv))
     prog = "python -m baselines.sweep"
     extra = {"command": " ".join([prog, *argv])}
     try:
