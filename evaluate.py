@@ -36,6 +36,7 @@ DEFAULT_WOB_KN = (100.0, 120.0, 140.0, 160.0)
 #: Domain randomization used by ``--randomize`` without values (passed as the env's ``randomize`` kwarg).
 DEFAULT_RANDOMIZE: dict[str, float] = {"a1": 0.1, "a2": 0.1, "beta": 0.1}
 
+DRAWN_COLUMNS = ("drawn_wob_kn", "drawn_rpm", "drawn_initial_rpm", "scale_a1", "scale_a2", "scale_beta")
 TABLE_COLUMNS = (  # (metric, header, format)
     ("J", "J (%)", "{:.2f}"),
     ("stick_fraction", "stick fraction", "{:.3f}"),
@@ -98,7 +99,8 @@ class PolicySpec:
             s += f", K_w = {g['kw']:g} kN·s/rad"
         return s
 
-    def controller(self, wob_kn: float):
+    def controller(self, wob_kn: float, env=None):
+        """The policy object for one scenario (baselines: the paper's gains and ``env``'s action mapping)."""
         if self.kind == "agent":
             return self.agent
         from baselines import DynamicWOBPolicy, PIPolicy, paper_gains
@@ -106,10 +108,9 @@ class PolicySpec:
         try:
             g = paper_gains(wob_kn, policy=self.kind)
         except (ValueError, KeyError) as exc:
-            raise CLIError(f"--policy {self.kind}: no paper gains for WOB {wob_kn:g} kN ({exc})") from None
-        if self.kind == "pi":
-            return PIPolicy(kp=g["kp"], ki=g["ki"])
-        return DynamicWOBPolicy(kp=g["kp"], ki=g["ki"], kw=g["kw"])
+            raise CLIError(f"--policy {self.kind}: {exc}") from None
+        cls, gains = (PIPolicy, {"kp": g["kp"], "ki": g["ki"]}) if self.kind == "pi" else (DynamicWOBPolicy, g)
+        return cls.for_env(env, **gains) if env is not None else cls(**gains)
 
 
 def resolve_policies(names: list[str], device: str) -> list[PolicySpec]:
@@ -142,13 +143,32 @@ def rollout(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int], dete
     try:
         if spec.kind == "agent":
             check_spaces(spec.agent, env)
-        policy = spec.controller(float(env_kwargs.get("wob_kn", 120.0)))
-        trajs = [run_episode(env, policy, seed=s, deterministic=deterministic) for s in seeds]
+        policy = spec.controller(float(env_kwargs.get("wob_kn", 120.0)), env)
         u = env.unwrapped
+        trajs = []
+        for s in seeds:
+            traj = run_episode(env, policy, seed=s, deterministic=deterministic)
+            traj["drawn"] = _drawn_scenario(u)
+            traj["omega_ref"], traj["wob_ref"] = float(u.omega_ref), float(u.wob_ref)
+            trajs.append(traj)
         dt = float(getattr(u, "control_dt", env_kwargs.get("control_dt", float("nan"))))
         return trajs, float(u.omega_ref), float(u.wob_ref), dt
     finally:
         env.close()
+
+
+def _drawn_scenario(u) -> dict[str, float]:
+    """The episode's actual scenario (after any randomization): WOB_ref, omega_ref, friction scales."""
+    sc = getattr(u, "scenario", None)
+    fr = getattr(u, "friction", None)
+    return {
+        "drawn_wob_kn": float(sc.wob_kn) if sc is not None else float("nan"),
+        "drawn_rpm": float(sc.rpm) if sc is not None else float("nan"),
+        "drawn_initial_rpm": float(sc.initial_rpm) if sc is not None else float("nan"),
+        "scale_a1": float(getattr(fr, "scale_a1", float("nan"))),
+        "scale_a2": float(getattr(fr, "scale_a2", float("nan"))),
+        "scale_beta": float(getattr(fr, "scale_beta", float("nan"))),
+    }
 
 
 def evaluate(specs: list[PolicySpec], wobs: list[float], rpms: list[float], episodes: int, seed: int,
@@ -169,10 +189,10 @@ def evaluate(specs: list[PolicySpec], wobs: list[float], rpms: list[float], epis
                 t0 = time.perf_counter()
                 trajs, w_ref, wob_ref, dt = rollout(spec, kw, seeds, deterministic)
                 for e, traj in enumerate(trajs):
-                    m = episode_metrics(traj, w_ref, wob_ref)
+                    m = episode_metrics(traj, traj.get("omega_ref", w_ref), traj.get("wob_ref", wob_ref))
                     rows.append({"policy": spec.name, "wob_kn": wob, "rpm": rpm, "episode": e, **m,
                                  "control_dt": dt, "seed": seeds[e],
-                                 "terminated": bool(traj["terminated"])})
+                                 "terminated": bool(traj["terminated"]), **traj["drawn"]})
                 curves[(spec.name, wob, rpm)] = trajs[0]
                 js = [r["J"] for r in rows[-len(trajs):]]
                 log(f"[eval] {spec.name:>12} WOB {wob:g} kN, {rpm:g} rpm: J = {100 * np.mean(js):.2f} % "
@@ -216,7 +236,8 @@ def markdown_table(summary: list[dict[str, Any]]) -> str:
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     from drill_env.metrics import METRIC_NAMES
 
-    cols = ["policy", "wob_kn", "rpm", "episode", *METRIC_NAMES, "control_dt", "seed", "terminated"]
+    cols = ["policy", "wob_kn", "rpm", "episode", *METRIC_NAMES, "control_dt", "seed", "terminated",
+            *DRAWN_COLUMNS]
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
@@ -365,7 +386,7 @@ def run(args) -> int:
                 if spec.kind == "agent":
                     check_spaces(spec.agent, env)
                 else:
-                    spec.controller(wob)
+                    spec.controller(wob, env)
                 env.close()
     out = Path(args.out) if args.out else Path("results") / ("eval_" + "_".join(s.name for s in specs))
     out.mkdir(parents=True, exist_ok=True)

@@ -31,6 +31,7 @@ from agents.runs import (
     latest_checkpoint,
     load_hyperparams,
     make_env,
+    make_kwargs,
     normalize_kwargs,
     parse_kv,
     read_config,
@@ -125,7 +126,8 @@ def make_training_env(cfg: dict[str, Any], vecnormalize_path: Path | None = None
     from stable_baselines3.common.vec_env import VecNormalize
 
     make_env(cfg["env_kwargs"], cfg["env_id"]).close()  # validates the kwargs (one clear error line)
-    venv = make_vec_env(cfg["env_id"], n_envs=cfg["n_envs"], seed=cfg["seed"], env_kwargs=cfg["env_kwargs"])
+    venv = make_vec_env(cfg["env_id"], n_envs=cfg["n_envs"], seed=cfg["seed"],
+                        env_kwargs=make_kwargs(cfg["env_kwargs"], cfg["env_id"]))
     gamma = cfg["hyperparameters"].get("gamma", 0.99)
     nkw = normalize_kwargs(cfg.get("normalize"), gamma)
     if nkw is not None:

@@ -181,6 +181,18 @@ def check_env_kwargs(env_kwargs: dict[str, Any], env_id: str = ENV_ID) -> None:
             raise CLIError(f"unknown env kwarg {key!r}; allowed: {', '.join(allowed)}")
 
 
+def make_kwargs(env_kwargs: dict[str, Any], env_id: str = ENV_ID) -> dict[str, Any]:
+    """Keyword arguments of ``gymnasium.make``: the env kwargs, and for DrillString-v0 a ``max_episode_steps``
+    equal to the episode's ticks (the registered TimeLimit is for the default 100 s at 10 ms)."""
+    kw = dict(env_kwargs)
+    if env_id == ENV_ID:
+        t_end = float(kw.get("t_end", 100.0))
+        dt = float(kw.get("control_dt", 0.01))
+        if dt > 0:
+            kw["max_episode_steps"] = max(1, round(t_end / dt))
+    return kw
+
+
 def make_env(env_kwargs: dict[str, Any], env_id: str = ENV_ID):
     """``gymnasium.make(env_id, **env_kwargs)`` with bad kwargs turned into a CLIError."""
     import gymnasium as gym
@@ -189,7 +201,7 @@ def make_env(env_kwargs: dict[str, Any], env_id: str = ENV_ID):
 
     check_env_kwargs(env_kwargs, env_id)
     try:
-        return gym.make(env_id, **env_kwargs)
+        return gym.make(env_id, **make_kwargs(env_kwargs, env_id))
     except (ValueError, TypeError) as exc:
         raise CLIError(f"env kwargs {env_kwargs}: {exc}") from None
 
@@ -420,8 +432,8 @@ def _sniff_algo(model_path: Path) -> str:
 def check_spaces(agent: LoadedAgent, env) -> None:
     """CLIError unless the model's observation and action spaces are those of ``env``."""
     for what, ms, es in (
-        ("observation", agent.model.observation_space, env.observation_space),
         ("action", agent.model.action_space, env.action_space),
+        ("observation", agent.model.observation_space, env.observation_space),
     ):
         same = type(ms) is type(es) and getattr(ms, "shape", None) == getattr(es, "shape", None)
         if same and hasattr(ms, "low"):
@@ -429,7 +441,11 @@ def check_spaces(agent: LoadedAgent, env) -> None:
         if not same:
             hint = ""
             if what == "observation":
-                hint = f" (obs_mode of this env: {agent.env_kwargs.get('obs_mode', 'surface')!r})"
-            raise CLIError(
-                f"{agent.path}: the model was trained for {what} space {ms} but the env has {es}{hint}"
-            )
+                hint = f" (this env has obs_mode {agent.env_kwargs.get('obs_mode', 'surface')!r})"
+            raise CLIError(f"{agent.path}: the model was trained for {what} space {_space(ms)} but the env's is "
+                           f"{_space(es)}{hint}")
+
+
+def _space(sp) -> str:
+    shape = getattr(sp, "shape", None)
+    return f"{type(sp).__name__}{tuple(shape) if shape is not None else ''}"

@@ -1,0 +1,118 @@
+"""Training throughput of SAC and PPO on DrillString-v0, and where the time goes.
+
+    python benchmarks/bench_train.py [--steps 3000] [--control-dt 0.1]
+
+For each algorithm, with the shipped hyperparameters (agents/hyperparams/<algo>.yml; SAC at its n_envs,
+PPO at its n_envs), one ``learn()`` run is timed, and inside it:
+
+* **env**: time in the VecEnv's ``step`` (the simulator, Monitor and VecNormalize included);
+* **updates**: time in ``model.train()`` (gradient steps);
+* **rest**: policy inference while collecting, replay-buffer / rollout-buffer writes, callbacks, logging.
+
+For reference the script also times the bare env (``env.step`` with random actions, no learning) at the
+same control tick, and prints everything as env-steps/s and as shares of the ``learn()`` wall time.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+
+def bare_env_rate(control_dt: float, steps: int) -> float:
+    import gymnasium as gym
+    import numpy as np
+
+    import drill_env  # noqa: F401
+
+    env = gym.make("DrillString-v0", control_dt=control_dt, max_episode_steps=round(100 / control_dt))
+    env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    acts = rng.uniform(-1, 1, size=(steps, 2)).astype(np.float32)
+    env.step(acts[0])
+    t0 = time.perf_counter()
+    for a in acts:
+        _, _, term, trunc, _ = env.step(a)
+        if term or trunc:
+            env.reset()
+    return steps / (time.perf_counter() - t0)
+
+
+def time_learn(algo: str, steps: int, control_dt: float) -> dict[str, float]:
+    import torch
+    from stable_baselines3 import PPO, SAC
+
+    import train
+    from agents.runs import default_hyperparams_path, load_hyperparams
+
+    torch.set_num_threads(1)
+    sec = load_hyperparams(default_hyperparams_path(algo))
+    cfg = {"env_id": "DrillString-v0", "seed": 0, "n_envs": sec["n_envs"], "normalize": sec["normalize"],
+           "env_kwargs": {**sec["env_kwargs"], "control_dt": control_dt}, "hyperparameters": sec["hyperparameters"]}
+    hp = train._policy_kwargs(cfg["hyperparameters"])
+    if algo == "sac":
+        hp["learning_starts"] = min(hp.get("learning_starts", 100), steps // 10)
+    venv = train.make_training_env(cfg)
+    Algo = {"sac": SAC, "ppo": PPO}[algo]
+    model = Algo(sec.get("policy", "MlpPolicy"), venv, seed=0, device="cpu", verbose=0, **hp)
+
+    acc = {"env": 0.0, "updates": 0.0}
+    step_wait = venv.step_wait
+
+    def timed_step_wait():
+        t = time.perf_counter()
+        try:
+            return step_wait()
+        finally:
+            acc["env"] += time.perf_counter() - t
+
+    venv.step_wait = timed_step_wait
+    # VecNormalize wraps the base VecEnv: time the outermost step (simulation + Monitor + normalization)
+    model_train = model.train
+
+    def timed_train(*a, **k):
+        t = time.perf_counter()
+        try:
+            return model_train(*a, **k)
+        finally:
+            acc["updates"] += time.perf_counter() - t
+
+    model.train = timed_train
+    t0 = time.perf_counter()
+    model.learn(steps, progress_bar=False)
+    wall = time.perf_counter() - t0
+    n = model.num_timesteps
+    return {"steps": n, "wall": wall, "rate": n / wall, "env": acc["env"], "updates": acc["updates"],
+            "rest": wall - acc["env"] - acc["updates"], "n_envs": cfg["n_envs"],
+            "grad_steps": _grad_steps(model)}
+
+
+def _grad_steps(model) -> int:
+    return int(getattr(model, "_n_updates", 0))
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--steps", type=int, default=3000, help="env steps per learn() run")
+    p.add_argument("--control-dt", type=float, default=0.1)
+    args = p.parse_args(argv)
+    bare = bare_env_rate(args.control_dt, 5000)
+    print(f"bare env.step (random actions, control_dt {args.control_dt:g} s): {bare:,.0f} steps/s")
+    for algo in ("sac", "ppo"):
+        r = time_learn(algo, args.steps, args.control_dt)
+        w = r["wall"]
+        print(f"{algo.upper()} learn() {r['steps']} env-steps in {w:.1f} s with {r['n_envs']} env(s): "
+              f"{r['rate']:,.0f} env-steps/s; {r['grad_steps']} gradient steps "
+              f"({r['grad_steps'] / w:,.0f}/s)")
+        print(f"    env step {r['env']:.2f} s ({100 * r['env'] / w:.0f} %), gradient updates {r['updates']:.2f} s "
+              f"({100 * r['updates'] / w:.0f} %), rest (inference, buffers, callbacks) {r['rest']:.2f} s "
+              f"({100 * r['rest'] / w:.0f} %)")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,145 @@
+"""train.py: smoke training of SAC and PPO, run folders, SIGINT checkpoints, resume, bad input."""
+
+from __future__ import annotations
+
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+import train
+from agents.runs import CLIError, latest_checkpoint, load_agent, parse_kv
+
+ROOT = Path(__file__).resolve().parents[1]
+
+#: A 2 s episode at a 0.1 s tick (20 ticks) and tiny networks: seconds, not minutes.
+TINY_ENV = ["control_dt=0.1", "t_end=2"]
+TINY = {
+    "sac": ["learning_starts=50", "batch_size=16", "buffer_size=1000", "policy_kwargs={net_arch: [8]}"],
+    "ppo": ["n_steps=32", "batch_size=32", "n_epochs=1", "policy_kwargs={net_arch: [8]}"],
+}
+
+
+def tiny_args(algo: str, run_dir: Path, timesteps: int = 200, extra_env=()) -> list[str]:
+    return ["--algo", algo, "--run-dir", str(run_dir), "--timesteps", str(timesteps), "--n-envs", "2",
+            "--env-kwargs", *TINY_ENV, *extra_env, "--params", *TINY[algo],
+            "--eval-env-kwargs", "t_end=2", "--eval-freq", "60", "--checkpoint-freq", "100", "--no-progress"]
+
+
+@pytest.mark.parametrize("algo", ["sac", "ppo"])
+def test_smoke_train_save_reload_evaluate(algo, tmp_path):
+    import evaluate
+
+    run = tmp_path / algo
+    assert train.main(tiny_args(algo, run)) == 0
+    for name in ("model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl", "config.yml",
+                 "command.txt", "best.json"):
+        assert (run / name).is_file(), name
+    cfg = yaml.safe_load((run / "config.yml").read_text())
+    assert cfg["algo"] == algo and cfg["env_kwargs"] == {"control_dt": 0.1, "t_end": 2}
+    assert cfg["hyperparameters"]["policy_kwargs"] == {"net_arch": [8]}
+    assert "train.py" in (run / "command.txt").read_text()
+    assert list((run / "tb").iterdir()), "no TensorBoard log"
+    ck = latest_checkpoint(run / "checkpoints")
+    assert ck is not None and ck.steps >= 200 and ck.vecnormalize is not None
+    assert (ck.replay_buffer is not None) == (algo == "sac")
+
+    agent = load_agent(run)
+    assert agent.env_kwargs == {"control_dt": 0.1}  # the scenario keys (t_end) are the evaluation's
+    assert agent.obs_rms is not None
+    out = tmp_path / "eval"
+    assert evaluate.main(["--policy", str(run), "pi", "--wob-kn", "120", "--t-end", "2", "--no-plots",
+                          "--out", str(out)]) == 0
+    rows = (out / "results.csv").read_text().splitlines()
+    assert rows[0].startswith("policy,wob_kn,rpm,episode,J,stick_fraction,")
+    assert len(rows) == 3
+    model_row = rows[1].split(",")
+    assert model_row[0] == algo and float(model_row[4]) >= 0.0
+    assert float(model_row[rows[0].split(",").index("control_dt")]) == pytest.approx(0.1)
+
+
+def test_parse_kv_types():
+    kv = parse_kv(["a=1", "b=0.1", "c=true", "d=surface", "e=[1, 2]", "f={x: 1}", "g=1e-3"])
+    assert kv == {"a": 1, "b": 0.1, "c": True, "d": "surface", "e": [1, 2], "f": {"x": 1}, "g": 0.001}
+    with pytest.raises(CLIError):
+        parse_kv(["novalue"])
+
+
+def _one_error_line(err: str) -> str:
+    lines = [ln for ln in err.strip().splitlines() if ln.strip()]
+    assert len(lines) == 1, err
+    assert "Traceback" not in err
+    return lines[0]
+
+
+def test_unknown_algo_cli():
+    p = subprocess.run([sys.executable, "train.py", "--algo", "dqn"], cwd=ROOT, capture_output=True, text=True,
+                       timeout=60)
+    assert p.returncode == 2
+    assert "dqn" in _one_error_line(p.stderr)
+
+
+@pytest.mark.parametrize(
+    "extra, needle",
+    [
+        (["--env-kwargs", "bogus=1"], "bogus"),
+        (["--env-kwargs", "control_dt=-1"], "control_dt"),
+        (["--env-kwargs", "obs_mode=downhole"], "obs_mode"),
+        (["--hyperparams", "/nonexistent.yml"], "nonexistent"),
+        (["--params", "not_a_param=3"], "not_a_param"),
+    ],
+)
+def test_bad_input_one_line(extra, needle, tmp_path, capsys):
+    args = ["--algo", "sac", "--run-dir", str(tmp_path / "r"), "--timesteps", "10", "--no-progress", *extra]
+    assert train.main(args) == 2
+    assert needle in _one_error_line(capsys.readouterr().err)
+
+
+def test_resume_needs_a_checkpoint(tmp_path, capsys):
+    assert train.main(["--resume", str(tmp_path / "missing")]) == 2
+    assert "missing" in _one_error_line(capsys.readouterr().err)
+
+
+def test_sigint_leaves_loadable_checkpoint_and_resume_continues(tmp_path):
+    """Ctrl-C a real train.py process: exit 130, checkpoint with replay buffer loads; --resume goes on."""
+    from stable_baselines3 import SAC
+
+    run = tmp_path / "sac"
+    args = tiny_args("sac", run, timesteps=1_000_000)
+    env = {**os.environ, "PYTHONUNBUFFERED": "1"}
+    proc = subprocess.Popen([sys.executable, "train.py", *args], cwd=ROOT, stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=env)
+    try:
+        deadline = time.time() + 60
+        for line in proc.stdout:
+            if line.startswith("[eval]") or time.time() > deadline:  # learning (and logging) is under way
+                break
+        proc.send_signal(signal.SIGINT)
+        out, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err
+    ck = latest_checkpoint(run / "checkpoints")
+    assert ck is not None and ck.replay_buffer is not None and ck.vecnormalize is not None
+    model = SAC.load(ck.model, device="cpu")
+    model.load_replay_buffer(ck.replay_buffer)
+    assert model.replay_buffer.size() > 0
+    assert model.num_timesteps == ck.steps
+    obs = np.zeros(model.observation_space.shape, dtype=np.float32)
+    assert model.action_space.contains(model.predict(obs, deterministic=True)[0])
+
+    # resume: same TensorBoard run folder, the step count continues from the checkpoint
+    tb_before = sorted(p.name for p in (run / "tb").iterdir())
+    assert train.main(["--resume", str(run), "--timesteps", str(ck.steps + 60), "--no-progress"]) == 0
+    assert sorted(p.name for p in (run / "tb").iterdir()) == tb_before
+    final = SAC.load(run / "model.zip", device="cpu")
+    assert final.num_timesteps >= ck.steps + 60
+    assert len((run / "command.txt").read_text().splitlines()) == 2
