@@ -381,8 +381,9 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
 
     so with the penalties at their default 0 the mean reward over an episode of N ticks is exactly -J of
     eq. (5) in discrete time (rectangle rule on the tick grid): -(1/N) sum_k |w_b(t_k) - w_ref| / w_ref.
-    This differs from the trapezoidal J of :func:`drill_env.metrics.compute` on the samples t_0..t_N by
-    (e_0 - e_N) / (2N) (3e-5 for the paper's start). `info` carries each term (`reward_deviation`,
+    The trapezoidal J of :func:`drill_env.metrics.compute` on the samples t_0..t_N (reset info, then
+    every step's info) is larger by (e_0 - e_N) / (2N), e_k the deviation at t_k (1.5e-5 for the paper's
+    start at 70 rpm and N = 10 000). `info` carries each term (`reward_deviation`,
     `reward_torque`, `reward_wob`). A tick that ends in a numerical failure is scored as a bit standing still
     for the rest of the horizon: reward -(N - k + 1).
 
