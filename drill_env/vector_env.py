@@ -60,7 +60,8 @@ class DrillStringVectorEnv(VectorEnv):
     keyword argument, shared by all sub-envs (use ``randomize`` to vary the scenarios).
 
     ``reset(seed=s)`` seeds sub-env i with ``s + i`` (or ``seed`` may be a list), ``options`` go to every
-    sub-env (``options["reset_mask"]``, a bool array, resets only some of them). ``step`` returns arrays;
+    sub-env and persist (``options["reset_mask"]``, a bool array, resets only those sub-envs, and only they
+    take the options). ``step`` returns arrays;
     ``infos`` has every single-env info key as an array of length N with its ``_key`` mask (all True, one
     shared mask array per call), and ``reason`` / ``_reason`` when a sub-env terminated. Sub-envs whose
     episode ended on the previous step are reset instead of stepped (their action is ignored, reward 0).
@@ -102,6 +103,7 @@ class DrillStringVectorEnv(VectorEnv):
         self.observation_space = batch_space(self.single_observation_space, n)
         self.action_space = batch_space(self.single_action_space, n)
         self._rngs: list[np.random.Generator | None] = [None] * n
+        self._cfgs: list[EnvConfig] = [cfg] * n  # per sub-env: options given with a reset_mask stay local
         self._autoreset = np.zeros(n, dtype=np.bool_)
         self._all = np.arange(n, dtype=np.int64)
         self._renderers: list | None = None
@@ -131,10 +133,10 @@ class DrillStringVectorEnv(VectorEnv):
     def wob_ref(self) -> np.ndarray:
         return self._batch.par[:, E.P_WOB_REF].copy()
 
-    def _load(self, i: int, cfg: EnvConfig) -> None:
+    def _load(self, i: int) -> None:
         if self._rngs[i] is None:
             self._rngs[i], _ = seeding.np_random(None)
-        self._batch.load(i, *draw_system(cfg, self._rngs[i]))
+        self._batch.load(i, *draw_system(self._cfgs[i], self._rngs[i]))
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         n = self.num_envs
@@ -154,19 +156,21 @@ class DrillStringVectorEnv(VectorEnv):
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({n},) with a True")
         if opts and not isinstance(options, Mapping):
             raise ValueError(f"options must be a dict, got {options!r}")
-        cfg = self.config.with_options(opts)  # validate before touching anything
+        rows = self._all if mask is None else np.flatnonzero(mask).astype(np.int64)
+        # validate before touching anything
+        new_cfgs = {int(i): self._cfgs[i].with_options(opts) for i in rows}
         for i, s in enumerate(seeds):
             if s is not None and (isinstance(s, bool) or not isinstance(s, (int, np.integer)) or s < 0):
                 raise ValueError(f"seed[{i}] = {s!r} must be a non-negative integer or None")
         if isinstance(seed, (int, np.integer)) and not isinstance(seed, bool):
             super().reset(seed=int(seed))
-        self.config = cfg
-        self._batch.cfg = cfg
-        rows = self._all if mask is None else np.flatnonzero(mask).astype(np.int64)
+        if mask is None:
+            self.config = new_cfgs[0]
         for i in rows:
+            self._cfgs[i] = new_cfgs[int(i)]
             if seeds[i] is not None:
                 self._rngs[i], _ = seeding.np_random(int(seeds[i]))
-            self._load(int(i), cfg)
+            self._load(int(i))
         self._batch.observe(rows)
         self._autoreset[rows] = False
         if self._hist is not None or self.render_mode is not None:
@@ -191,7 +195,7 @@ class DrillStringVectorEnv(VectorEnv):
         if resetting:
             rows = np.flatnonzero(self._autoreset).astype(np.int64)
             for i in rows:
-                self._load(int(i), self.config)
+                self._load(int(i))
             b.observe(rows)
             b.active[:] = True
             if self._hist is not None:
@@ -206,7 +210,11 @@ class DrillStringVectorEnv(VectorEnv):
     def _infos(self, mask: np.ndarray | None, with_reason: bool) -> dict[str, Any]:
         b = self._batch
         cols = b.info.T.copy()
-        m = np.ones(self.num_envs, dtype=np.bool_) if mask is None else mask
+        if mask is None:
+            m = np.ones(self.num_envs, dtype=np.bool_)
+        else:  # partial reset: like SyncVectorEnv, entries of the sub-envs not reset are zero
+            m = mask
+            cols[:, ~mask] = 0.0
         infos: dict[str, Any] = {}
         for j, name in enumerate(INFO_NAMES):
             infos[name] = cols[j] if j != _STUCK else cols[j] != 0.0
