@@ -736,6 +736,15 @@ def write_outputs(result: SweepResult, out: str | Path, *, plots: bool = True,
 # CLI
 
 
+class _Formatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Show defaults, except the empty ones (None, False)."""
+
+    def _get_help_string(self, action):
+        if action.default in (None, False) or isinstance(action.default, list) and not action.default:
+            return action.help
+        return super()._get_help_string(action)
+
+
 class _Parser(argparse.ArgumentParser):
     """argparse with a one-line error (no usage dump)."""
 
@@ -751,34 +760,36 @@ def build_parser() -> argparse.ArgumentParser:
             "index J of eq. (5) -- the paper's Figures 7 (constant WOB) and 11/12 (constant vs dynamic "
             "WOB). Writes sweep.csv, summary.json and contour PNGs to --out and prints a per-panel table."
         ),
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        formatter_class=_Formatter,
     )
     p.add_argument("--wob-kn", type=float, nargs="+", default=list(DEFAULT_WOB_KN), metavar="W",
                    help="target weights on bit WOB_ref, kN, one panel each (allowed 60-200 kN, "
                         "the range of the eq. 6 fit)")
-    p.add_argument("--rpm", type=float, default=100.0, help="target rotary speed omega_ref, rpm")
+    p.add_argument("--rpm", type=float, default=100.0, metavar="RPM",
+                   help="target rotary speed omega_ref, rpm")
     p.add_argument("--kp", default=DEFAULT_KP, metavar="START:STOP:N",
                    help="proportional gain grid K_p, N m s: N >= 2 evenly spaced values from START to STOP")
     p.add_argument("--ki", default=DEFAULT_KI, metavar="START:STOP:N",
                    help="integral gain grid K_i, N m: N >= 2 evenly spaced values from START to STOP")
-    p.add_argument("--kw", nargs="+", default=["0"], metavar="K",
+    p.add_argument("--kw", nargs="+", default=None, metavar="K",
                    help="dynamic-WOB gain K_w of eq. (4), kN s/rad: one value for all WOB or one per WOB; "
                         "0 = constant WOB only, > 0 = constant and dynamic panels side by side; "
-                        f"'paper' = the paper's choice per WOB {PAPER_KW_KNS}")
-    p.add_argument("--t-end", type=float, default=100.0,
+                        "'paper' = the paper's choice per WOB (section 4.3), "
+                        + ", ".join(f"{k:g} kN: {v:g}" for k, v in PAPER_KW_KNS.items()) + " (default: 0)")
+    p.add_argument("--t-end", type=float, default=100.0, metavar="S",
                    help="simulated time per grid point, s (J is averaged over [0, t_end]: eq. 5, tau = 0)")
-    p.add_argument("--initial-rpm", type=float, default=70.0,
+    p.add_argument("--initial-rpm", type=float, default=70.0, metavar="RPM",
                    help="speed of the free-rotating string when the bit touches the rock, rpm")
-    p.add_argument("--dt", type=float, default=None,
-                   help="fixed step of the fast kernel, s (default: the kernel's own default)")
+    p.add_argument("--dt", type=float, default=None, metavar="S",
+                   help=f"fixed step of the fast kernel, s (default: the kernel's, now {_default_dt():g} s)")
     p.add_argument("--backend", choices=("local", "ray"), default="local",
                    help="local: this machine (the kernel uses every core); ray: chunks as Ray tasks")
     p.add_argument("--ray-address", metavar="ADDR", default=None,
                    help="address of an existing Ray cluster (e.g. 'auto' or 'ray://head:10001'); "
                         "default: start a local Ray instance")
-    p.add_argument("--ray-num-cpus", type=int, default=None,
+    p.add_argument("--ray-num-cpus", type=int, default=None, metavar="N",
                    help="CPUs of the local Ray instance (default: this machine's CPU count)")
-    p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK,
+    p.add_argument("--chunk", type=int, default=DEFAULT_CHUNK, metavar="N",
                    help="grid points per batch call / Ray task (progress and Ctrl-C granularity)")
     p.add_argument("--out", default=DEFAULT_OUT, metavar="DIR", help="output folder (created)")
     p.add_argument("--no-plots", action="store_true", help="skip the contour PNGs")
@@ -808,7 +819,7 @@ def config_from_args(args: argparse.Namespace) -> SweepConfig:
         rpm=args.rpm,
         kp=GainRange.parse(args.kp, "--kp", "N m s"),
         ki=GainRange.parse(args.ki, "--ki", "N m"),
-        kw_kns=_parse_kw(args.kw, args.wob_kn),
+        kw_kns=_parse_kw(args.kw or ["0"], args.wob_kn),
         t_end=args.t_end,
         initial_rpm=args.initial_rpm,
         dt=args.dt,
@@ -841,6 +852,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     extra = {"command": " ".join([prog, *argv])}
     try:
         config = config_from_args(args)
+        if args.backend != "ray" and (args.ray_address or args.ray_num_cpus is not None):
+            raise ValueError("--ray-address and --ray-num-cpus need --backend ray")
         if args.ray_num_cpus is not None and args.ray_num_cpus < 1:
             raise ValueError(f"--ray-num-cpus {args.ray_num_cpus} is out of range; allowed: integer >= 1")
         if args.backend == "ray":

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import subprocess
 import sys
 from pathlib import Path
@@ -78,6 +79,7 @@ def test_gain_range_errors(text, fragment):
         (["--chunk", "0"], "--chunk"),
         (["--wob-kn", "abc"], "invalid float value"),
         (["--backend", "dask"], "invalid choice"),
+        (["--ray-address", "auto"], "need --backend ray"),
     ],
 )
 def test_cli_bad_arguments_one_line(argv, fragment, capsys, tmp_path):
@@ -254,6 +256,39 @@ def test_ctrl_c_keeps_what_finished(monkeypatch, tmp_path, capsys):
     assert summary["interrupted"] and not summary["complete"] and summary["n_done"] == 10
     assert [p["n_done"] for p in summary["panels"]] == [9, 1]
     assert (out / "fig7_constant_wob.png").exists()
+
+
+def test_real_sigint_writes_partial_results(tmp_path):
+    """A real Ctrl-C (SIGINT) in the middle of a sweep: exit 130, the finished chunks are in the files."""
+    import signal
+    import threading
+
+    out = tmp_path / "sigint"
+    cmd = [sys.executable, "-m", "baselines.sweep", "--wob-kn", "120", "140", "--kp", "100:1000:41", "--ki",
+           "0:500:41", "--t-end", "20", "--chunk", "32", "--out", str(out), "--no-plots"]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    seen = bytearray()
+    started = threading.Event()
+
+    def watch():  # the progress bar reports "n/3362" after each chunk: wait for the first n > 0
+        for byte in iter(lambda: proc.stderr.read(1), b""):
+            seen.extend(byte)
+            if byte == b"]" and any(int(n) > 0 for n in re.findall(rb"(\d+)/3362", bytes(seen))):
+                started.set()
+
+    th = threading.Thread(target=watch, daemon=True)
+    th.start()
+    assert started.wait(120), seen.decode(errors="replace")
+    proc.send_signal(signal.SIGINT)
+    stdout, _ = proc.communicate(timeout=120)
+    th.join(5)
+    assert proc.returncode == 130, seen.decode(errors="replace")
+    assert b"interrupted: kept" in seen and b"Traceback" not in seen
+    rows = read_csv(out / "sweep.csv")
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["interrupted"] and 0 < summary["n_done"] < 3362 == summary["n_points"]
+    assert rows["J"].size == summary["n_done"] and np.all(np.isfinite(rows["J"]))
+    assert b"J*[%]" in stdout
 
 
 # --------------------------------------------------------------------------------------------------
