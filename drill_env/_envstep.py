@@ -7,16 +7,20 @@ no equations of motion here), then write the observation, the reward and the inf
 calls it with a batch of one, the vector env with all N systems (serial or ``prange`` over chunks), so the
 two give bitwise-identical numbers.
 
-Array layouts (B systems, ns = 2 n_dof + 3 state entries):
+Everything the tick touches lives in five arrays, so that a call costs one numba dispatch of five
+arguments (about 0.8 us, against 3 us for the 25 separate arrays; it matters for the single env):
 
-* ``act`` (B, 2) float64 raw actions (clipped here to [-1, 1]); ``active`` (B,) bool (False: leave alone);
-* ``state``, ``phase``, ``t``, ``status``, ``ctrl``, ``law``: as in :mod:`drill_env.kernel`;
-* ``par`` (B, N_PAR) float64: per-system episode parameters, columns ``P_*``;
-* ``steps`` (B,) int64 ticks since reset;
-* ``geo`` (N_GEO,) float64: control tick, horizon, obs mode, ticks in the horizon, truncation tick -- ``G_*``;
-* ``obs`` (B, n_obs) float32, ``rew`` (B,) float64, ``info`` (B, N_INFO) float64 (``INFO_NAMES``),
-  ``term``, ``trunc`` (B,) bool: outputs;
-* ``obs_lo``, ``obs_hi`` (n_obs,) float64: the observation-space bounds (the observation is clipped to them).
+* ``F`` (B, F_STATE + ns) float64, one row per system: time, tick count, reward, raw action (clipped here
+  to [-1, 1]), the kernel's ``ctrl`` and ``law`` rows, the episode parameters ``P_*``, the info channels
+  (``INFO_NAMES``), then the kernel state (u, v, energy accumulators; ns = 2 n_dof + 3) -- column blocks
+  ``F_*``;
+* ``I8`` (B, 5) int8: phase (+1/-1 slipping, 0 stuck), status (0 ok), terminated, truncated, active
+  (0: leave the system alone this tick) -- columns ``B_*``;
+* ``K`` (4, n_dof) float64: the string in kernel form (element stiffness, mass off-diagonal, the two
+  factors of the tridiagonal mass solve; the first two rows hold n_dof - 1 entries);
+* ``G`` float64: control tick, horizon, obs mode, ticks in the horizon, truncation tick, alpha, kernel
+  step, kernel steps per tick, then the observation bounds (low, high) -- ``G_*``;
+* ``obs`` (B, n_obs) float32.
 """
 
 from __future__ import annotations
@@ -30,6 +34,8 @@ from .kernel import (
     C_TORQUE_CMD,
     C_WOB_CMD,
     L_USE_FIT,
+    N_CTRL,
+    N_LAW,
     N_OUT,
     O_ANGLE_ERROR,
     O_OMEGA_BIT,
@@ -45,7 +51,12 @@ from .kernel import (
 )
 from .params import RAD_S_TO_RPM
 
-# per-system episode parameters
+# F column blocks (fixed-size blocks first, the state last so that its length can vary)
+F_T, F_STEPS, F_REW, F_ACT = 0, 1, 2, 3
+F_CTRL = F_ACT + 2
+F_LAW = F_CTRL + N_CTRL
+F_PAR = F_LAW + N_LAW
+# per-system episode parameters (F[:, F_PAR + P_*])
 (
     P_OMEGA_REF,  # rad/s
     P_WOB_REF,  # N
@@ -57,15 +68,20 @@ from .params import RAD_S_TO_RPM
     P_PREV_OMEGA_T,  # table speed at the start of the tick, rad/s (for the acceleration channel)
 ) = range(8)
 N_PAR = 8
-
-# global scalars
-G_CONTROL_DT, G_T_END, G_FULL, G_N_TICKS, G_N_TRUNC = range(5)
-N_GEO = 5
-
-# info columns: the kernel outputs, then these
+F_INFO = F_PAR + N_PAR
+# info columns (F[:, F_INFO + ...]): the kernel outputs, then these
 I_BIT_RPM, I_TABLE_RPM, I_R_DEV, I_R_TORQUE, I_R_WOB = range(N_OUT, N_OUT + 5)
 INFO_NAMES = OUTPUT_NAMES + ("bit_rpm", "table_rpm", "reward_deviation", "reward_torque", "reward_wob")
 N_INFO = len(INFO_NAMES)
+F_STATE = F_INFO + N_INFO
+
+# I8 columns (flags, int8)
+B_PHASE, B_STATUS, B_TERM, B_TRUNC, B_ACTIVE = range(5)
+N_B = 5
+
+# G entries (then the observation bounds: low from G_BOUNDS, high after it)
+G_CONTROL_DT, G_T_END, G_FULL, G_N_TICKS, G_N_TRUNC, G_ALPHA, G_DT, G_N_SUB = range(8)
+G_BOUNDS = 8
 
 # observation scales (documented in DrillStringEnv's docstring)
 OMEGA_SCALE = 100.0 / RAD_S_TO_RPM  #: 100 rpm in rad/s
@@ -110,146 +126,147 @@ def obs_bounds(n_elements: int, full: bool) -> tuple[np.ndarray, np.ndarray]:
 
 
 @njit(cache=True, inline="always")
-def _put(obs, b, j, x, obs_lo, obs_hi):
+def _put(obs, b, j, x, G, n_obs):
     if x != x:  # NaN (a failed system): the space has to hold the observation anyway
         x = 0.0
-    obs[b, j] = min(max(x, obs_lo[j]), obs_hi[j])
+    obs[b, j] = min(max(x, G[G_BOUNDS + j]), G[G_BOUNDS + n_obs + j])
 
 
 @njit(cache=True)
-def observe_one(b, state, phase, t, ctrl, law, par, k_el, m_off, cp, inv, alpha, geo, obs_lo, obs_hi, obs,
-                info, scratch):
+def _observe(b, F, I8, K, G, obs, scratch):
     """Observation and info channels of system b at its current state (reward columns untouched)."""
-    nd = k_el.shape[0] + 1
-    y = state[b]
-    p = par[b]
-    out = info[b]
-    _outputs(y, t[b], phase[b], ctrl[b], law[b], k_el, m_off, cp, inv, alpha, out, scratch[0], scratch[1],
-             scratch[2])
+    nd = K.shape[1]
+    ne = nd - 1
+    n_obs = obs.shape[1]
+    y = F[b, F_STATE:]
+    p = F[b, F_PAR:F_PAR + N_PAR]
+    out = F[b, F_INFO:F_INFO + N_INFO]
+    t = F[b, F_T]
+    _outputs(y, t, I8[b, B_PHASE], F[b, F_CTRL:F_CTRL + N_CTRL], F[b, F_LAW:F_LAW + N_LAW], K[0, :ne],
+             K[1, :ne], K[2], K[3], G[G_ALPHA], out, scratch[0], scratch[1], scratch[2])
     out[I_BIT_RPM] = out[O_OMEGA_BIT] * RAD_S_TO_RPM
     out[I_TABLE_RPM] = out[O_OMEGA_TABLE] * RAD_S_TO_RPM
     wr = p[P_OMEGA_REF]
     wt = out[O_OMEGA_TABLE]
-    _put(obs, b, 0, wt / OMEGA_SCALE, obs_lo, obs_hi)
-    _put(obs, b, 1, (wt - wr) / wr, obs_lo, obs_hi)
-    _put(obs, b, 2, (wt - p[P_PREV_OMEGA_T]) / (geo[G_CONTROL_DT] * wr), obs_lo, obs_hi)
-    _put(obs, b, 3, out[O_ANGLE_ERROR] / ANGLE_SCALE, obs_lo, obs_hi)
-    _put(obs, b, 4, out[O_TORQUE_TABLE] / p[P_TORQUE_MAX], obs_lo, obs_hi)
-    _put(obs, b, 5, (out[O_WOB] - p[P_WOB_REF]) / p[P_WOB_REF], obs_lo, obs_hi)
-    _put(obs, b, 6, wr / OMEGA_SCALE, obs_lo, obs_hi)
-    _put(obs, b, 7, p[P_WOB_REF] / WOB_SCALE, obs_lo, obs_hi)
-    _put(obs, b, 8, t[b] / geo[G_T_END], obs_lo, obs_hi)
-    if geo[G_FULL] != 0.0:
+    _put(obs, b, 0, wt / OMEGA_SCALE, G, n_obs)
+    _put(obs, b, 1, (wt - wr) / wr, G, n_obs)
+    _put(obs, b, 2, (wt - p[P_PREV_OMEGA_T]) / (G[G_CONTROL_DT] * wr), G, n_obs)
+    _put(obs, b, 3, out[O_ANGLE_ERROR] / ANGLE_SCALE, G, n_obs)
+    _put(obs, b, 4, out[O_TORQUE_TABLE] / p[P_TORQUE_MAX], G, n_obs)
+    _put(obs, b, 5, (out[O_WOB] - p[P_WOB_REF]) / p[P_WOB_REF], G, n_obs)
+    _put(obs, b, 6, wr / OMEGA_SCALE, G, n_obs)
+    _put(obs, b, 7, p[P_WOB_REF] / WOB_SCALE, G, n_obs)
+    _put(obs, b, 8, t / G[G_T_END], G, n_obs)
+    if G[G_FULL] != 0.0:
         j = 9
-        _put(obs, b, j, (out[O_OMEGA_BIT] - wr) / wr, obs_lo, obs_hi)
-        _put(obs, b, j + 1, out[O_STUCK], obs_lo, obs_hi)
+        _put(obs, b, j, (out[O_OMEGA_BIT] - wr) / wr, G, n_obs)
+        _put(obs, b, j + 1, out[O_STUCK], G, n_obs)
         j += 2
         for i in range(1, nd):
-            _put(obs, b, j, (y[0] - y[i]) / TWIST_SCALE, obs_lo, obs_hi)
+            _put(obs, b, j, (y[0] - y[i]) / TWIST_SCALE, G, n_obs)
             j += 1
         for i in range(1, nd - 1):
-            _put(obs, b, j, (y[nd + i] - wr) / wr, obs_lo, obs_hi)
+            _put(obs, b, j, (y[nd + i] - wr) / wr, G, n_obs)
             j += 1
 
 
 @njit(cache=True)
-def _tick_range(lo, hi, active, act, state, phase, t, status, ctrl, law, par, steps, k_el, m_off, cp, inv,
-                alpha, dt, n_sub, geo, obs_lo, obs_hi, obs, rew, info, term, trunc):
-    ns = state.shape[1]
-    nd = k_el.shape[0] + 1
+def _tick_range(lo, hi, F, I8, K, G, obs):
+    nd = K.shape[1]
+    ne = nd - 1
+    ns = F.shape[1] - F_STATE
     work = np.empty((9, ns))
     scratch = np.empty((3, ns))
     rec = np.empty((0, N_OUT))
-    n_trunc = geo[G_N_TRUNC]
-    n_ticks = geo[G_N_TICKS]
+    n_trunc = G[G_N_TRUNC]
+    n_ticks = G[G_N_TICKS]
+    n_sub = int(G[G_N_SUB])
+    dt = G[G_DT]
+    alpha = G[G_ALPHA]
     for b in range(lo, hi):
-        if not active[b]:
+        if I8[b, B_ACTIVE] == 0:
             continue
-        p = par[b]
-        c = ctrl[b]
-        a0 = min(max(act[b, 0], -1.0), 1.0)
-        a1 = min(max(act[b, 1], -1.0), 1.0)
+        p = F[b, F_PAR:F_PAR + N_PAR]
+        c = F[b, F_CTRL:F_CTRL + N_CTRL]
+        lw = F[b, F_LAW:F_LAW + N_LAW]
+        out = F[b, F_INFO:F_INFO + N_INFO]
+        a0 = min(max(F[b, F_ACT], -1.0), 1.0)
+        a1 = min(max(F[b, F_ACT + 1], -1.0), 1.0)
         c[C_TORQUE_CMD] = 0.5 * (a0 + 1.0) * p[P_TORQUE_MAX]
         c[C_WOB_CMD] = p[P_WOB_REF] * (1.0 + p[P_WOB_FRAC] * a1)
         if p[P_AUTO_FIT] != 0.0 and c[C_WOB_CMD] != p[P_WOB_REF]:
-            law[b, L_USE_FIT] = 1.0  # the WOB varies from now on: eq. (6) for the rest of the episode
+            lw[L_USE_FIT] = 1.0  # the WOB varies from now on: eq. (6) for the rest of the episode
             p[P_AUTO_FIT] = 0.0
-        p[P_PREV_OMEGA_T] = state[b, nd]
-        if status[b] == STATUS_OK:
-            ph, tb, ok = _advance_one(state[b], phase[b], t[b], n_sub, dt, c, law[b], k_el, m_off, cp, inv,
-                                      alpha, rec, 0, work)
-            phase[b] = ph
-            t[b] = tb
+        y = F[b, F_STATE:]
+        p[P_PREV_OMEGA_T] = y[nd]
+        if I8[b, B_STATUS] == STATUS_OK:
+            ph, tb, ok = _advance_one(y, I8[b, B_PHASE], F[b, F_T], n_sub, dt, c, lw, K[0, :ne], K[1, :ne],
+                                      K[2], K[3], alpha, rec, 0, work)
+            I8[b, B_PHASE] = ph
+            F[b, F_T] = tb
             if not ok:
-                status[b] = STATUS_NONFINITE
-        steps[b] += 1
-        observe_one(b, state, phase, t, ctrl, law, par, k_el, m_off, cp, inv, alpha, geo, obs_lo, obs_hi, obs,
-                    info, scratch)
-        out = info[b]
-        if status[b] == STATUS_OK:
+                I8[b, B_STATUS] = STATUS_NONFINITE
+        F[b, F_STEPS] += 1.0
+        steps = F[b, F_STEPS]
+        _observe(b, F, I8, K, G, obs, scratch)
+        if I8[b, B_STATUS] == STATUS_OK:
             wr = p[P_OMEGA_REF]
             r_dev = -abs(out[O_OMEGA_BIT] - wr) / wr
             r_tq = -p[P_TORQUE_PEN] * out[O_TORQUE_TABLE] / p[P_TORQUE_MAX]
             r_wob = -p[P_WOB_PEN] * max(0.0, p[P_WOB_REF] - out[O_WOB]) / p[P_WOB_REF]
-            term[b] = False
+            I8[b, B_TERM] = 0
         else:  # numerical failure: scored as a bit standing still for the rest of the horizon
-            r_dev = -max(1.0, n_ticks - steps[b] + 1.0)
+            r_dev = -max(1.0, n_ticks - steps + 1.0)
             r_tq = 0.0
             r_wob = 0.0
-            term[b] = True
+            I8[b, B_TERM] = 1
         out[I_R_DEV] = r_dev
         out[I_R_TORQUE] = r_tq
         out[I_R_WOB] = r_wob
-        rew[b] = r_dev + r_tq + r_wob
-        trunc[b] = steps[b] >= n_trunc
+        F[b, F_REW] = r_dev + r_tq + r_wob
+        I8[b, B_TRUNC] = 1 if steps >= n_trunc else 0
 
 
 @njit(cache=True)
-def _first_bad(active, act):
-    for b in range(act.shape[0]):
-        if active[b] and not (math.isfinite(act[b, 0]) and math.isfinite(act[b, 1])):
+def _first_bad(F, I8):
+    for b in range(F.shape[0]):
+        if I8[b, B_ACTIVE] != 0 and not (math.isfinite(F[b, F_ACT]) and math.isfinite(F[b, F_ACT + 1])):
             return b
     return -1
 
 
 @njit(cache=True)
-def tick_serial(active, act, state, phase, t, status, ctrl, law, par, steps, k_el, m_off, cp, inv, alpha, dt,
-                n_sub, geo, obs_lo, obs_hi, obs, rew, info, term, trunc):
+def tick_serial(F, I8, K, G, obs):
     """One control tick of every active system. Returns -1, or the index of a non-finite action (then
     nothing has been modified)."""
-    bad = _first_bad(active, act)
+    bad = _first_bad(F, I8)
     if bad >= 0:
         return bad
-    _tick_range(0, act.shape[0], active, act, state, phase, t, status, ctrl, law, par, steps, k_el, m_off, cp,
-                inv, alpha, dt, n_sub, geo, obs_lo, obs_hi, obs, rew, info, term, trunc)
+    _tick_range(0, F.shape[0], F, I8, K, G, obs)
     return -1
 
 
 @njit(cache=True, parallel=True)
-def tick_parallel(active, act, state, phase, t, status, ctrl, law, par, steps, k_el, m_off, cp, inv, alpha,
-                  dt, n_sub, geo, obs_lo, obs_hi, obs, rew, info, term, trunc, n_chunks):
+def tick_parallel(F, I8, K, G, obs, n_chunks):
     """:func:`tick_serial` with the systems split in ``n_chunks`` chunks run by numba's threads."""
-    bad = _first_bad(active, act)
+    bad = _first_bad(F, I8)
     if bad >= 0:
         return bad
-    nb = act.shape[0]
+    nb = F.shape[0]
     for ch in prange(n_chunks):
         lo = ch * nb // n_chunks
         hi = (ch + 1) * nb // n_chunks
-        _tick_range(lo, hi, active, act, state, phase, t, status, ctrl, law, par, steps, k_el, m_off, cp, inv,
-                    alpha, dt, n_sub, geo, obs_lo, obs_hi, obs, rew, info, term, trunc)
+        _tick_range(lo, hi, F, I8, K, G, obs)
     return -1
 
 
 @njit(cache=True)
-def observe_rows(rows, state, phase, t, ctrl, law, par, k_el, m_off, cp, inv, alpha, geo, obs_lo, obs_hi, obs,
-                 info):
+def observe_rows(rows, F, I8, K, G, obs):
     """Observation and info of the given systems (after a reset: reward columns set to 0)."""
-    scratch = np.empty((3, state.shape[1]))
+    scratch = np.empty((3, F.shape[1] - F_STATE))
     for k in range(rows.shape[0]):
         b = rows[k]
-        observe_one(b, state, phase, t, ctrl, law, par, k_el, m_off, cp, inv, alpha, geo, obs_lo, obs_hi, obs,
-                    info, scratch)
-        info[b, I_R_DEV] = 0.0
-        info[b, I_R_TORQUE] = 0.0
-        info[b, I_R_WOB] = 0.0
+        _observe(b, F, I8, K, G, obs, scratch)
+        F[b, F_INFO + I_R_DEV] = 0.0
+        F[b, F_INFO + I_R_TORQUE] = 0.0
+        F[b, F_INFO + I_R_WOB] = 0.0

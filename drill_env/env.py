@@ -221,7 +221,12 @@ def draw_system(cfg: EnvConfig, rng: np.random.Generator) -> tuple[Scenario, Bit
 
 
 class SystemBatch:
-    """Kernel arrays of B independent drillstring systems and the compiled tick that advances them."""
+    """Kernel arrays of B independent drillstring systems and the compiled tick that advances them.
+
+    The compiled tick takes five packed arrays (see :mod:`drill_env._envstep`); the attributes ``state``,
+    ``phase``, ``t``, ``status``, ``ctrl``, ``law``, ``par``, ``steps``, ``act``, ``rew``, ``info``,
+    ``term``, ``trunc``, ``active`` are views into them, in the layouts of :mod:`drill_env.kernel`.
+    """
 
     def __init__(self, cfg: EnvConfig, n: int, n_trunc: int, parallel: bool = False):
         sp = string_pack()
@@ -230,39 +235,61 @@ class SystemBatch:
         self.n = n
         nd = sp.n_dof
         ns = kernel.n_state(nd)
-        self.state = np.zeros((n, ns))
-        self.phase = np.zeros(n, dtype=np.int8)
-        self.t = np.zeros(n)
-        self.status = np.zeros(n, dtype=np.int8)
-        self.ctrl = np.zeros((n, kernel.N_CTRL))
-        self.law = np.zeros((n, kernel.N_LAW))
-        self.par = np.zeros((n, E.N_PAR))
-        self.steps = np.zeros(n, dtype=np.int64)
-        self.geo = np.zeros(E.N_GEO)
-        self.geo[E.G_CONTROL_DT] = cfg.control_dt
-        self.geo[E.G_T_END] = cfg.t_end
-        self.geo[E.G_FULL] = 1.0 if cfg.obs_mode == "full" else 0.0
-        self.geo[E.G_N_TICKS] = cfg.n_ticks
-        self.geo[E.G_N_TRUNC] = n_trunc
+        self.F = np.zeros((n, E.F_STATE + ns))
+        self.I8 = np.zeros((n, E.N_B), dtype=np.int8)
+        self.K = np.zeros((4, nd))
+        self.K[0, : nd - 1] = sp.k_el
+        self.K[1, : nd - 1] = sp.m_off
+        self.K[2] = sp.cp
+        self.K[3] = sp.inv
         lo, hi = E.obs_bounds(nd - 1, cfg.obs_mode == "full")
         self.obs_low, self.obs_high = lo, hi
+        self.G = np.zeros(E.G_BOUNDS + 2 * lo.size)
+        self.G[E.G_CONTROL_DT] = cfg.control_dt
+        self.G[E.G_T_END] = cfg.t_end
+        self.G[E.G_FULL] = 1.0 if cfg.obs_mode == "full" else 0.0
+        self.G[E.G_N_TICKS] = cfg.n_ticks
+        self.G[E.G_N_TRUNC] = n_trunc
+        self.G[E.G_ALPHA] = sp.alpha
+        self.G[E.G_DT] = cfg.dt
+        self.G[E.G_N_SUB] = cfg.n_sub
+        self.G[E.G_BOUNDS:E.G_BOUNDS + lo.size] = lo
+        self.G[E.G_BOUNDS + lo.size:] = hi
         self.obs = np.zeros((n, lo.size), dtype=np.float32)
-        self.rew = np.zeros(n)
-        self.info = np.zeros((n, E.N_INFO))
-        self.term = np.zeros(n, dtype=np.bool_)
-        self.trunc = np.zeros(n, dtype=np.bool_)
-        self.act = np.zeros((n, 2))
-        self.active = np.ones(n, dtype=np.bool_)
+        self._make_views()
+        self.active[:] = True
         self.scenarios: list[Scenario | None] = [None] * n
         self.laws: list[BitRockLaw | None] = [None] * n
         self.parallel = parallel
-        lo64, hi64 = lo.astype(np.float64), hi.astype(np.float64)
-        self._tick_args = (self.active, self.act, self.state, self.phase, self.t, self.status, self.ctrl,
-                           self.law, self.par, self.steps, sp.k_el, sp.m_off, sp.cp, sp.inv, sp.alpha,
-                           cfg.dt, cfg.n_sub, self.geo, lo64, hi64, self.obs, self.rew, self.info, self.term,
-                           self.trunc)
-        self._obs_args = (self.state, self.phase, self.t, self.ctrl, self.law, self.par, sp.k_el, sp.m_off,
-                          sp.cp, sp.inv, sp.alpha, self.geo, lo64, hi64, self.obs, self.info)
+
+    _VIEWS = ("t", "steps", "rew", "act", "ctrl", "law", "par", "info", "state", "phase", "status", "term",
+              "trunc", "active", "_args")
+
+    def _make_views(self) -> None:
+        """Views in the kernel's layouts (rebuilt after unpickling: pickle would copy them apart)."""
+        F, I8 = self.F, self.I8
+        self.t = F[:, E.F_T]
+        self.steps = F[:, E.F_STEPS]
+        self.rew = F[:, E.F_REW]
+        self.act = F[:, E.F_ACT:E.F_ACT + 2]
+        self.ctrl = F[:, E.F_CTRL:E.F_CTRL + kernel.N_CTRL]
+        self.law = F[:, E.F_LAW:E.F_LAW + kernel.N_LAW]
+        self.par = F[:, E.F_PAR:E.F_PAR + E.N_PAR]
+        self.info = F[:, E.F_INFO:E.F_INFO + E.N_INFO]
+        self.state = F[:, E.F_STATE:]
+        self.phase = I8[:, E.B_PHASE]
+        self.status = I8[:, E.B_STATUS]
+        self.term = I8[:, E.B_TERM].view(np.bool_)
+        self.trunc = I8[:, E.B_TRUNC].view(np.bool_)
+        self.active = I8[:, E.B_ACTIVE].view(np.bool_)
+        self._args = (F, I8, self.K, self.G, self.obs)
+
+    def __getstate__(self):
+        return {k: v for k, v in self.__dict__.items() if k not in self._VIEWS}
+
+    def __setstate__(self, d):
+        self.__dict__.update(d)
+        self._make_views()
 
     def load(self, b: int, scenario: Scenario, law: BitRockLaw, auto_switch: bool) -> None:
         """Put system b at the start of an episode (free rotation at the initial rpm, t = 0)."""
@@ -273,7 +300,7 @@ class SystemBatch:
         self.phase[b] = phase[0]
         self.t[b] = 0.0
         self.status[b] = kernel.STATUS_OK
-        self.steps[b] = 0
+        self.steps[b] = 0.0
         tmax = cfg.torque_max_knm * 1e3
         self.ctrl[b] = _sim.ctrl_row(scenario, Controller(kp=0.0, ki=0.0, torque_cmd=0.0, torque_min=0.0,
                                                           torque_max=tmax))
@@ -296,15 +323,15 @@ class SystemBatch:
 
     def observe(self, rows: np.ndarray) -> None:
         """Observation and info of the given (just loaded) systems; reward terms 0."""
-        E.observe_rows(np.asarray(rows, dtype=np.int64), *self._obs_args)
+        E.observe_rows(np.asarray(rows, dtype=np.int64), *self._args)
 
     def tick(self) -> int:
         """Advance every active system one control tick; -1, or the index of a non-finite action."""
         if self.parallel:
             from numba import get_num_threads
 
-            return E.tick_parallel(*self._tick_args, min(self.n, 4 * get_num_threads()))
-        return E.tick_serial(*self._tick_args)
+            return E.tick_parallel(*self._args, min(self.n, 4 * get_num_threads()))
+        return E.tick_serial(*self._args)
 
     def uses_fit(self, b: int) -> bool:
         """True when system b currently follows eq. (6) (False: Table 2 constants)."""

@@ -238,7 +238,7 @@ class DrillStringVectorEnv(VectorEnv):
     def _record(self, rows=None) -> None:
         b = self._batch
         rows = self._all if rows is None else rows
-        k = b.steps[rows]
+        k = b.steps[rows].astype(np.int64)
         ok = k < self._hist.shape[2]
         rows, k = rows[ok], k[ok]
         self._hist[0, rows, k] = b.info[rows, 0]
