@@ -464,6 +464,7 @@ class SweepResult:
             "contour_levels_J": list(CONTOUR_LEVELS),
             "area_note": "area_J_lt_X = fraction of the panel's grid points with J < X "
                          "(failed or unrun points count as not)",
+            "wall_note": "panel wall_s = compute time of the panel's points (summed over tasks for Ray)",
             "panels": [self.panel_summary(i) for i in range(len(cfg.panels))],
         }
 
@@ -552,10 +553,8 @@ def run_sweep(
             raise ValueError(f"--backend {backend!r} is not allowed; allowed: local, ray")
     except KeyboardInterrupt:
         result.interrupted = True
-    except ImportError:
-        raise
     except Exception as exc:  # noqa: BLE001 -- a backend failure (e.g. a lost Ray cluster) keeps what finished
-        if isinstance(exc, ValueError) and not result.n_done:
+        if not result.n_done:
             raise
         result.error = f"{type(exc).__name__}: {exc}".splitlines()[0]
     finally:
@@ -877,6 +876,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ValueError, ImportError) as exc:
         print(f"{prog}: error: {exc}".splitlines()[0], file=sys.stderr)
         return 2
+    except Exception as exc:  # noqa: BLE001 -- e.g. the Ray cluster cannot be reached or reached no task
+        if args.backend != "ray" and not isinstance(exc, (OSError, RuntimeError)):
+            raise
+        print(f"{prog}: error: {type(exc).__name__}: {exc}".splitlines()[0], file=sys.stderr)
+        return 1
     try:
         summary = write_outputs(result, out, plots=not args.no_plots, extra=extra)
     except KeyboardInterrupt:  # a second Ctrl-C while plotting: keep the data, skip the figures

@@ -30,6 +30,22 @@ def require_ray():
     return ray
 
 
+def check_reachable(address: str, timeout: float = 5.0) -> None:
+    """Fail fast (``ConnectionError``) when ``host:port`` or ``ray://host:port`` does not answer: Ray itself
+    retries an unreachable address for minutes. ``auto`` and other forms are left to Ray."""
+    import socket
+
+    hostport = address.removeprefix("ray://")
+    host, sep, port = hostport.rpartition(":")
+    if not sep or not port.isdigit() or not host:
+        return
+    try:
+        with socket.create_connection((host.strip("[]"), int(port)), timeout=timeout):
+            pass
+    except OSError as exc:
+        raise ConnectionError(f"cannot reach the Ray cluster at --ray-address {address}: {exc}") from None
+
+
 def _task(sim: dict, wob_kn, kp, ki, kw, threads: int):
     """One Ray task: a chunk of grid points through the batched kernel. Returns (results, wall_s)."""
     import numba
@@ -63,6 +79,7 @@ def run_chunks(
         os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
         common = {"logging_level": logging.ERROR, "log_to_driver": False}
         if address:
+            check_reachable(address)
             ray.init(address=address, **common)
         else:
             ray.init(num_cpus=num_cpus or os.cpu_count() or 1, include_dashboard=False, **common)

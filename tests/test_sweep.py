@@ -295,6 +295,16 @@ def test_real_sigint_writes_partial_results(tmp_path):
 # Ray backend
 
 
+def test_ray_unreachable_address_fails_fast(capsys, tmp_path):
+    pytest.importorskip("ray")
+    code = main(["--backend", "ray", "--ray-address", "127.0.0.1:1", "--wob-kn", "100", "--kp", "300:900:2",
+                 "--ki", "0:100:2", "--out", str(tmp_path), "--no-progress"])
+    err = capsys.readouterr().err
+    errors = [line for line in err.splitlines() if "error" in line]
+    assert code == 1 and len(errors) == 1 and "cannot reach the Ray cluster" in errors[0]
+    assert "Traceback" not in err
+
+
 @pytest.mark.xdist_group("ray")
 def test_ray_backend_identical_to_local():
     pytest.importorskip("ray")
