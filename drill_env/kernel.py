@@ -231,12 +231,12 @@ def _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
 @njit(cache=True)
 def _outputs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, out, dy, r, g):
     nd = k_el.shape[0] + 1
-    tq, tb = _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g)
-    tqc, wob, a1, a2, beta = _controls(y, t, c, lw, nd)
-    if phase == 0:
-        ts = _string_torque(y, k_el)
+    tq, wob, a1, a2, beta = _controls(y, t, c, lw, nd)
+    if phase == 0:  # held bit: the reaction balances the string torque T, up to a2 WOB (eq. 2)
         lim = a2 * wob
-        tb = min(max(ts, -lim), lim)
+        tb = min(max(_string_torque(y, k_el), -lim), lim)
+    else:
+        tb = phase * (a1 + (a2 - a1) * np.exp(-beta * abs(y[2 * nd - 1]))) * wob
     out[O_TIME] = t
     out[O_OMEGA_BIT] = y[2 * nd - 1]
     out[O_OMEGA_TABLE] = y[nd]

@@ -35,6 +35,9 @@ def _window(t: np.ndarray, tau: float, dt_window: float | None) -> np.ndarray:
 
 def time_mean(t: np.ndarray, x: np.ndarray) -> np.ndarray:
     """(1/(t_n - t_0)) * integral of x dt by the trapezoidal rule along the last axis."""
+    steps = np.diff(t)
+    if np.allclose(steps, steps[0], rtol=1e-9, atol=0.0):  # uniform samples: one pass, no temporaries
+        return (x.sum(axis=-1) - 0.5 * (x[..., 0] + x[..., -1])) / (t.size - 1)
     return np.trapezoid(x, t, axis=-1) / (t[-1] - t[0])
 
 

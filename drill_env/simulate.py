@@ -28,7 +28,7 @@ from .metrics import METRIC_NAMES, compute
 from .params import RAD_S_TO_RPM, BitRockLaw, Controller, DrillString, Scenario
 
 #: Default fixed step of the fast kernel, s, and the default sampling interval of trajectories, s.
-DEFAULT_DT = 0.002
+DEFAULT_DT = 0.01
 DEFAULT_SAMPLE_DT = 0.01
 #: Systems per kernel call when only metrics are kept (bounds the memory of recorded samples).
 METRICS_CHUNK = 256

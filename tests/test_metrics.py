@@ -1,0 +1,56 @@
+"""Metrics against analytic values."""
+
+import numpy as np
+import pytest
+
+from drill_env import metrics
+from drill_env.params import RAD_S_TO_RPM
+
+
+def _grid(n=20001, t_end=100.0):
+    return np.linspace(0.0, t_end, n)
+
+
+def test_J_of_a_sinusoid_is_2A_over_pi():
+    t = _grid()
+    w_ref, amp = 10.0, 0.3
+    wb = w_ref * (1 + amp * np.sin(2 * np.pi * 0.5 * t))
+    assert metrics.deviation_index(t, wb, w_ref) == pytest.approx(2 * amp / np.pi, rel=1e-4)
+
+
+def test_J_window_and_batch_shape():
+    t = _grid()
+    wb = np.where(t < 50, 0.0, 10.0)[None, :].repeat(3, axis=0)
+    j = metrics.deviation_index(t, wb, np.array([10.0, 10.0, 10.0]), tau=0.0, dt_window=50.0)
+    assert j.shape == (3,) and np.allclose(j, 1.0, atol=1e-3)
+    j2 = metrics.deviation_index(t, wb, 10.0, tau=50.0, dt_window=50.0)
+    assert np.allclose(j2, 0.0, atol=1e-3)
+    with pytest.raises(ValueError, match="window"):
+        metrics.deviation_index(t, wb, 10.0, tau=200.0)
+
+
+def test_compute_on_a_square_wave_stick_slip():
+    t = _grid()
+    period = 5.0  # the second half [50, 100] s holds whole periods
+    stuck = (t % period) < 1.25  # stuck a quarter of the time
+    wb = np.where(stuck, 0.0, 4.0 / 3.0 * 10.0)  # mean speed = 10 rad/s
+    wob = np.full_like(t, 1.2e5)
+    tq = 5e3 + 1e3 * np.sin(t)
+    m = metrics.compute(
+        {"t": t, "omega_bit": wb, "torque_table": tq, "wob": wob, "stuck": stuck}, 10.0, 1.2e5
+    )
+    assert m["stick_fraction"] == pytest.approx(0.25, abs=2e-3)
+    assert m["max_bit_rpm"] == pytest.approx(40.0 / 3.0 * RAD_S_TO_RPM)
+    assert m["severity"] == pytest.approx((40.0 / 3.0) / 20.0, rel=5e-3)
+    assert m["rop_ratio"] == pytest.approx(1.0, abs=5e-3)
+    assert m["mean_wob_kn"] == pytest.approx(120.0)
+    assert m["max_torque_knm"] == pytest.approx(6.0, abs=1e-4)
+    assert m["mean_torque_knm"] == pytest.approx(5.0, abs=0.01)
+    assert m["J"] == pytest.approx(0.25 * 1.0 + 0.75 * (1.0 / 3.0), abs=2e-3)
+    assert set(m) == set(metrics.METRIC_NAMES)
+
+
+def test_time_mean_nonuniform_grid_matches_trapezoid():
+    t = np.sort(np.random.default_rng(1).uniform(0, 10, 500))
+    x = np.sin(t)
+    assert metrics.time_mean(t, x) == pytest.approx(np.trapezoid(x, t) / (t[-1] - t[0]))
