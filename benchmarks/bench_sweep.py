@@ -44,7 +44,9 @@ def main(argv=None) -> int:
     t0 = time.perf_counter()
     warm_up()
     t_warm = time.perf_counter() - t0
+    c0 = time.process_time()
     res = run_sweep(cfg, progress=False)
+    cpu_sweep = time.process_time() - c0
     t_sweep = res.wall_s
     t1 = time.perf_counter()
     summary = write_outputs(res, args.out)
@@ -55,17 +57,22 @@ def main(argv=None) -> int:
     print(f"\nfast sweep: {t_sweep:.1f} s for {res.n_done} simulations ({1e3 * per_fast:.2f} ms each, "
           f"{res.n_failed} failed); + {t_write:.1f} s writing CSV/JSON/PNGs = {total:.1f} s "
           f"(kernel load {t_warm:.1f} s not counted)")
+    ncpu = os.cpu_count() or 1
+    print(f"fast sweep CPU time: {cpu_sweep:.1f} s, all threads ({1e3 * cpu_sweep / res.n_done:.2f} ms CPU "
+          f"per simulation) -> {cpu_sweep / ncpu:.1f} s wall if the {ncpu} cores were idle "
+          f"(measured wall / ideal = {t_sweep / (cpu_sweep / ncpu):.2f})")
 
     rng = np.random.default_rng(args.seed)
     pts = res.points
     picks = rng.choice(pts["kp"].size, size=args.n_ref, replace=False)
-    ref_times, rows = [], []
+    ref_times, ref_cpu, rows = [], [], []
     for i in picks:
         sc = Scenario(wob_kn=float(pts["wob_kn"][i]), rpm=cfg.rpm, t_end=cfg.t_end)
         co = Controller(kp=float(pts["kp"][i]), ki=float(pts["ki"][i]), kw_kns=float(pts["kw"][i]))
-        tr = time.perf_counter()
+        tr, cr = time.perf_counter(), time.process_time()
         traj = simulate(sc, co, integrator="reference")
         dt_ref = time.perf_counter() - tr
+        ref_cpu.append(time.process_time() - cr)
         j_ref = float(traj.metrics(dt_window=cfg.t_end)["J"][0])
         ref_times.append(dt_ref)
         rows.append({"wob_kn": sc.wob_kn, "kp": co.kp, "ki": co.ki, "J_reference": j_ref,
@@ -76,13 +83,16 @@ def main(argv=None) -> int:
     naive = per_ref * cfg.n_points
     print(f"\nnaive (reference integrator, one point after the other): {per_ref:.1f} s per simulation "
           f"(median {statistics.median(ref_times):.1f}) x {cfg.n_points} = {naive / 3600:.1f} h")
-    print(f"ratio naive / fast sweep = {naive / t_sweep:,.0f}x; per simulation {per_ref / per_fast:,.0f}x")
+    print(f"ratio naive / fast sweep = {naive / t_sweep:,.0f}x wall; CPU per simulation: reference "
+          f"{statistics.mean(ref_cpu):.1f} s vs fast {cpu_sweep / res.n_done * 1e3:.2f} ms = "
+          f"{statistics.mean(ref_cpu) / (cpu_sweep / res.n_done):,.0f}x")
     verdict = "PASS" if total <= TARGET_S else "FAIL"
     print(f"target: Figure 7 sweep <= {TARGET_S:g} s wall -> {total:.1f} s  {verdict}")
     out = Path(args.out)
     (out / "bench.json").write_text(json.dumps({
         "n_sims": cfg.n_points, "sweep_s": t_sweep, "write_s": t_write, "total_s": total,
-        "per_sim_ms": 1e3 * per_fast, "reference": rows, "reference_per_sim_s": per_ref,
+        "per_sim_ms": 1e3 * per_fast, "sweep_cpu_s": cpu_sweep, "reference": rows,
+        "reference_cpu_per_sim_s": statistics.mean(ref_cpu), "reference_per_sim_s": per_ref,
         "naive_extrapolated_s": naive, "ratio": naive / t_sweep, "target_s": TARGET_S,
         "pass": total <= TARGET_S,
         "load_average_1min": os.getloadavg()[0], "cpus": os.cpu_count(), "dt": cfg.as_dict()["dt"],
