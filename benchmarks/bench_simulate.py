@@ -4,7 +4,8 @@
 
 Prints, in one run: the reference and fast wall time per 100-s simulation on the Table 3 cases (median of
 ``--repeats`` runs of the fast path; the reference runs once per case: it takes seconds), their ratio, and
-the wall time of ``--batch`` different 100-s simulations (random gains and WOB) in one kernel call.
+the wall time of ``--batch`` different 100-s simulations (random gains and WOB) in one kernel call, and
+through the chunked metrics path that sweeps use.
 Targets (issue 2): ratio >= 200, 1000 simulations <= 10 s on a 2-core machine.
 """
 
@@ -54,14 +55,19 @@ def main() -> None:
     scs = [Scenario(wob_kn=float(w)) for w in rng.choice([80.0, 100.0, 120.0, 140.0], n)]
     cos = [Controller(kp=float(a), ki=float(b)) for a, b in zip(rng.uniform(100, 1000, n), rng.uniform(0, 500, n),
                                                                 strict=True)]
-    walls = []
+    walls, walls_metrics = [], []
     for _ in range(args.repeats):
+        tr = simulate(scs, cos)  # one kernel call for the whole batch; wall_s excludes set-up
+        walls.append(tr.wall_s)
         t0 = time.perf_counter()
-        m = simulate_metrics(scs, cos)
-        walls.append(time.perf_counter() - t0)
-    print(f"{n} different 100-s simulations, metrics included: median {statistics.median(walls):.2f} s wall "
-          f"({1e3 * statistics.median(walls) / n:.2f} ms each; target <= 10 s for 1000); "
-          f"failed: {int((m['status'] != 0).sum())}")
+        m = simulate_metrics(scs, cos)  # chunked kernel calls + metrics: what sweeps pay
+        walls_metrics.append(time.perf_counter() - t0)
+        del tr
+    w, wm = statistics.median(walls), statistics.median(walls_metrics)
+    print(f"{n} different 100-s simulations in one kernel call: median {w:.2f} s wall ({1e3 * w / n:.2f} ms each; "
+          f"target <= 10 s for 1000)")
+    print(f"the same through simulate_metrics (chunks of 256, metrics included): median {wm:.2f} s; "
+          f"failed runs: {int((m['status'] != 0).sum())}")
 
 
 if __name__ == "__main__":

@@ -5,20 +5,13 @@ import pytest
 
 from drill_env import kernel
 from drill_env.fe import assemble
+from drill_env.paper import PAPER_CASES
 from drill_env.params import BitRockLaw, Controller, DrillString, Scenario
 from drill_env.reference import FrictionSpec, HeldInputs, ReferenceModel, integrate
 from drill_env.simulate import initial_state, simulate
 
-# (wob_kn, kp, ki, kw_kns, J of the paper): Table 3 and section 4.3
-PAPER = [
-    (100, 675, 125, 0.0, 0.058),
-    (120, 675, 175, 0.0, 0.099),
-    (140, 650, 150, 0.0, 0.150),
-    (160, 512, 63, 0.0, 0.354),
-    (120, 675, 175, 1.4, 0.082),
-    (140, 600, 200, 1.7, 0.133),
-    (160, 550, 175, 2.0, 0.256),
-]
+# (wob_kn, kp, ki, kw_kns, J of the paper): Table 3 and section 4.3, from the one table of the paper's cases
+PAPER = [(c.wob_kn, c.kp, c.ki, c.kw_kns, c.J_paper) for c in PAPER_CASES]
 
 
 def _batch(cases):

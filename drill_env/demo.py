@@ -1,0 +1,114 @@
+"""The main job: reproduce the paper's cases and its Figure 6 with the fast kernel.
+
+    python -m drill_env.demo [--out results] [--reference]
+
+Prints a table of Table 3 and section 4.3 (J ours vs the paper's) and writes under ``--out``:
+``paper_cases.md`` / ``paper_cases.csv`` (the table) and ``figure6.png`` (K_p = 200 N m s, K_i = 100 N m,
+120 kN, 100 rpm: sustained stick-slip). With ``--reference`` the slow scipy integrator runs every case too
+(about a minute) and its J is added to the table.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import time
+from pathlib import Path
+
+from .paper import PAPER_CASES
+from .params import Controller, Scenario
+from .simulate import simulate, warm_up
+
+#: Relative tolerance on J against the paper (issue 2's fidelity target).
+FIDELITY_REL = 0.12
+FIGURE6 = (Scenario(wob_kn=120.0, rpm=100.0), Controller(kp=200.0, ki=100.0))
+
+
+def paper_table(with_reference: bool = False) -> list[dict]:
+    """J of every paper case with the fast kernel (and the reference on request), one dict per case."""
+    sc = [Scenario(wob_kn=c.wob_kn, rpm=c.rpm) for c in PAPER_CASES]
+    co = [Controller(kp=c.kp, ki=c.ki, kw_kns=c.kw_kns) for c in PAPER_CASES]
+    fast = simulate(sc, co)
+    m = fast.metrics()
+    rows = []
+    for i, c in enumerate(PAPER_CASES):
+        j = float(m["J"][i])
+        row = {
+            "case": c.label,
+            "wob_kn": c.wob_kn,
+            "kp": c.kp,
+            "ki": c.ki,
+            "kw_kns": c.kw_kns,
+            "J_paper": c.J_paper,
+            "J": j,
+            "rel_diff": (j - c.J_paper) / c.J_paper,
+            "stick_fraction": float(m["stick_fraction"][i]),
+            "max_bit_rpm": float(m["max_bit_rpm"][i]),
+            "max_torque_knm": float(m["max_torque_knm"][i]),
+            "mean_wob_kn": float(m["mean_wob_kn"][i]),
+        }
+        if with_reference:
+            ref = simulate(sc[i], co[i], integrator="reference").metrics()
+            row["J_reference"] = float(ref["J"][0])
+        rows.append(row)
+    return rows, fast.wall_s
+
+
+def format_table(rows: list[dict]) -> str:
+    ref = "J_reference" in rows[0]
+    head = "| case | WOB (kN) | Kp (N m s) | Ki (N m) | Kw (kN s/rad) | J paper (%) | J ours (%) | rel. diff |"
+    sep = "|---|---:|---:|---:|---:|---:|---:|---:|"
+    if ref:
+        head += " J reference (%) |"
+        sep += "---:|"
+    head += " max bit rpm | max torque (kN m) | within 12 % |"
+    sep += "---:|---:|:---:|"
+    lines = [head, sep]
+    for r in rows:
+        line = (f"| {r['case']} | {r['wob_kn']:g} | {r['kp']:g} | {r['ki']:g} | {r['kw_kns']:g} | "
+                f"{100 * r['J_paper']:.1f} | {100 * r['J']:.2f} | {100 * r['rel_diff']:+.1f} % |")
+        if ref:
+            line += f" {100 * r['J_reference']:.2f} |"
+        ok = "yes" if abs(r["rel_diff"]) <= FIDELITY_REL else "**no**"
+        line += f" {r['max_bit_rpm']:.0f} | {r['max_torque_knm']:.1f} | {ok} |"
+        lines.append(line)
+    return "\n".join(lines)
+
+
+def main(argv=None) -> None:
+    p = argparse.ArgumentParser(prog="python -m drill_env.demo", description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--out", default="results", help="output folder")
+    p.add_argument("--reference", action="store_true", help="also run the slow scipy reference on every case")
+    args = p.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    t0 = time.perf_counter()
+    warm_up()
+    print(f"kernel ready in {time.perf_counter() - t0:.1f} s (numba compiles once, then loads from its cache)")
+    rows, wall = paper_table(args.reference)
+    table = format_table(rows)
+    print(f"\nMonteiro & Trindade (2017), Table 3 and section 4.3, omega_ref = 100 rpm, 100 s "
+          f"({len(rows)} runs in {wall:.2f} s):\n")
+    print(table)
+    (out / "paper_cases.md").write_text(table + "\n")
+    with open(out / "paper_cases.csv", "w", newline="") as f:
+        w = csv.DictWriter(f, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+    from .render import plot_response
+
+    traj = simulate(*FIGURE6)
+    m = traj.metrics()
+    png = plot_response(traj, out / "figure6.png", title=(
+        f"Figure 6 case: 120 kN, 100 rpm, Kp 200 N m s, Ki 100 N m -- J = {100 * m['J'][0]:.1f} %, "
+        f"bit peak {m['max_bit_rpm'][0]:.0f} rpm, stuck {100 * m['stick_fraction'][0]:.0f} % of the time"))
+    print(f"\nFigure 6 case: J = {100 * m['J'][0]:.1f} %, max bit speed {m['max_bit_rpm'][0]:.0f} rpm "
+          f"({m['max_bit_rpm'][0] / 100:.2f} x target), stuck {100 * m['stick_fraction'][0]:.1f} % of the time")
+    print(f"wrote {out / 'paper_cases.md'}, {out / 'paper_cases.csv'}, {png}")
+
+
+if __name__ == "__main__":
+    main()
