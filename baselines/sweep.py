@@ -71,7 +71,9 @@ FIG_CONSTANT = "fig7_constant_wob.png"
 FIG_DYNAMIC = "fig11_12_dynamic_wob.png"
 
 STATUS_OK, STATUS_NONFINITE, STATUS_BAD_J, STATUS_ERROR = 0, 1, 2, 3
-CSV_COLUMNS = ("wob_kn", "rpm", "kw", "kp", "ki", *METRIC_NAMES, "status", "reason")
+#: The metrics in CSV order: J first, then every other metric of drill_env.metrics under its own name.
+CSV_METRICS = ("J", *(m for m in METRIC_NAMES if m != "J"))
+CSV_COLUMNS = ("wob_kn", "rpm", "kw", "kp", "ki", *CSV_METRICS, "status", "reason")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -291,12 +293,26 @@ def _simulate(wob, kp, ki, kw, *, rpm, t_end, initial_rpm, dt, string, law) -> d
     scenarios = [Scenario(wob_kn=float(w), rpm=rpm, initial_rpm=initial_rpm, t_end=t_end) for w in wob]
     controllers = [Controller(kp=float(a), ki=float(b), kw_kns=float(c))
                    for a, b, c in zip(kp, ki, kw, strict=True)]
-    kwargs = {"string": string, "law": law, "t_end": t_end, "sample_dt": SAMPLE_DT, "chunk": max(1, len(wob))}
+    kwargs = {"string": string, "law": law, "t_end": t_end, "sample_dt": SAMPLE_DT,
+              "chunk": _kernel_batch(t_end, len(wob))}
     if dt is not None:
         kwargs["dt"] = dt
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
         return simulate_metrics(scenarios, controllers, **kwargs)
+
+
+#: Memory budget for the samples that simulate_metrics records per kernel call, bytes.
+RECORD_BUDGET_BYTES = 256e6
+
+
+def _kernel_batch(t_end: float, n: int) -> int:
+    """Systems per kernel call: as many as asked, at most METRICS_CHUNK, fewer for long horizons."""
+    from drill_env import kernel
+    from drill_env.simulate import METRICS_CHUNK
+
+    per_system = (round(t_end / SAMPLE_DT) + 1) * kernel.N_OUT * 8
+    return max(1, min(n, METRICS_CHUNK, int(RECORD_BUDGET_BYTES // per_system)))
 
 
 def evaluate_points(wob_kn, kp, ki, kw, **sim) -> dict:
@@ -583,7 +599,7 @@ def write_csv(result: SweepResult, path: Path) -> None:
         rpm = result.config.rpm
         for i in np.flatnonzero(result.done):
             row = [pts["wob_kn"][i], rpm, pts["kw"][i], pts["kp"][i], pts["ki"][i]]
-            row += [result.metrics[name][i] for name in METRIC_NAMES]
+            row += [result.metrics[name][i] for name in CSV_METRICS]
             w.writerow([_fmt(v) for v in row] + [int(result.status[i]), result.reason[i]])
     os.replace(tmp, path)
 

@@ -264,29 +264,36 @@ def test_real_sigint_writes_partial_results(tmp_path):
     import threading
 
     out = tmp_path / "sigint"
-    cmd = [sys.executable, "-m", "baselines.sweep", "--wob-kn", "120", "140", "--kp", "100:1000:41", "--ki",
-           "0:500:41", "--t-end", "20", "--chunk", "32", "--out", str(out), "--no-plots"]
+    n = 101 * 101  # 10,201 simulations of 100 s: far more than can finish before the signal lands
+    cmd = [sys.executable, "-m", "baselines.sweep", "--wob-kn", "120", "--kp", "100:1000:101", "--ki", "0:500:101",
+           "--chunk", "16", "--out", str(out), "--no-plots"]
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
     seen = bytearray()
     started = threading.Event()
+    pattern = re.compile(rb"(\d+)/" + str(n).encode())
 
-    def watch():  # the progress bar reports "n/3362" after each chunk: wait for the first n > 0
+    def watch():  # the progress bar reports "k/10201" after each chunk: wait for the first k > 0
         for byte in iter(lambda: proc.stderr.read(1), b""):
             seen.extend(byte)
-            if byte == b"]" and any(int(n) > 0 for n in re.findall(rb"(\d+)/3362", bytes(seen))):
+            if byte == b"]" and any(int(k) > 0 for k in pattern.findall(bytes(seen))):
                 started.set()
 
     th = threading.Thread(target=watch, daemon=True)
     th.start()
-    assert started.wait(120), seen.decode(errors="replace")
-    proc.send_signal(signal.SIGINT)
-    stdout, _ = proc.communicate(timeout=120)
-    th.join(5)
+    try:
+        assert started.wait(180), seen.decode(errors="replace")
+        proc.send_signal(signal.SIGINT)
+        proc.wait(timeout=120)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    th.join(10)
+    stdout = proc.stdout.read()
     assert proc.returncode == 130, seen.decode(errors="replace")
     assert b"interrupted: kept" in seen and b"Traceback" not in seen
     rows = read_csv(out / "sweep.csv")
     summary = json.loads((out / "summary.json").read_text())
-    assert summary["interrupted"] and 0 < summary["n_done"] < 3362 == summary["n_points"]
+    assert summary["interrupted"] and 0 < summary["n_done"] < n == summary["n_points"]
     assert rows["J"].size == summary["n_done"] and np.all(np.isfinite(rows["J"]))
     assert b"J*[%]" in stdout
 
