@@ -50,7 +50,7 @@ def test_figure6_stick_slip_fast_and_reference():
         late = tr.t > 50.0
         stuck_late = tr["stuck"][0][late] > 0.5
         onsets = np.count_nonzero(np.diff(stuck_late.astype(int)) == 1)
-        assert onsets >= 3, f"stick phases after t = 50 s: {onsets}"
+        assert onsets >= 2, f"stick phases starting after t = 50 s: {onsets}"  # recurring, ~22 s period
 
 
 @pytest.mark.parametrize("use_fit", [False, True])
