@@ -55,20 +55,38 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="evaluate.py", description=__doc__.split("\n\n")[0],
-                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
-    p.add_argument("--policy", nargs="+", required=True, metavar="POLICY",
-                   help="pi, dynwob, or a run folder / pretrained folder / model .zip (any mix)")
+    p = _Parser(
+        prog="evaluate.py",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "--policy",
+        nargs="+",
+        required=True,
+        metavar="POLICY",
+        help="pi, dynwob, or a run folder / pretrained folder / model .zip (any mix)",
+    )
     p.add_argument("--wob-kn", nargs="+", type=float, default=list(DEFAULT_WOB_KN), help="WOB_ref values, kN")
     p.add_argument("--rpm", nargs="+", type=float, default=[100.0], help="omega_ref values, rpm")
     p.add_argument("--episodes", type=int, default=1, help="episodes per policy and scenario")
     p.add_argument("--seed", type=int, default=0, help="reset seed of episode 0 (episode e uses seed + e)")
-    p.add_argument("--randomize", nargs="*", metavar="KEY=VALUE", default=None,
-                   help="domain randomization (the env's randomize kwarg); without values: "
-                        + ", ".join(f"{k}={v}" for k, v in DEFAULT_RANDOMIZE.items()))
+    p.add_argument(
+        "--randomize",
+        nargs="*",
+        metavar="KEY=VALUE",
+        default=None,
+        help="domain randomization (the env's randomize kwarg); without values: "
+        + ", ".join(f"{k}={v}" for k, v in DEFAULT_RANDOMIZE.items()),
+    )
     p.add_argument("--t-end", type=float, default=100.0, help="episode horizon, s (the paper's 100 s)")
-    p.add_argument("--env-kwargs", nargs="*", metavar="KEY=VALUE", default=[],
-                   help="extra env kwargs for every policy (e.g. initial_rpm=70)")
+    p.add_argument(
+        "--env-kwargs",
+        nargs="*",
+        metavar="KEY=VALUE",
+        default=[],
+        help="extra env kwargs for every policy (e.g. initial_rpm=70)",
+    )
     p.add_argument("--out", help="output folder (default results/eval_<policies>)")
     p.add_argument("--stochastic", action="store_true", help="sample agents' actions instead of their mean")
     p.add_argument("--no-plots", action="store_true")
@@ -109,7 +127,9 @@ class PolicySpec:
             g = paper_gains(wob_kn, policy=self.kind)
         except (ValueError, KeyError) as exc:
             raise CLIError(f"--policy {self.kind}: {exc}") from None
-        cls, gains = (PIPolicy, {"kp": g["kp"], "ki": g["ki"]}) if self.kind == "pi" else (DynamicWOBPolicy, g)
+        cls, gains = (
+            (PIPolicy, {"kp": g["kp"], "ki": g["ki"]}) if self.kind == "pi" else (DynamicWOBPolicy, g)
+        )
         return cls.for_env(env, **gains) if env is not None else cls(**gains)
 
 
@@ -136,7 +156,7 @@ def resolve_policies(names: list[str], device: str) -> list[PolicySpec]:
 
 
 def rollout(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int], deterministic: bool = True):
-    """Episodes of one policy on one scenario; returns (list of trajectories, omega_ref, wob_ref, control_dt)."""
+    """Episodes of one policy on one scenario: (trajectories, omega_ref, wob_ref, control_dt)."""
     from agents.callbacks import run_episode
 
     env = make_env(env_kwargs)
@@ -171,9 +191,18 @@ def _drawn_scenario(u) -> dict[str, float]:
     }
 
 
-def evaluate(specs: list[PolicySpec], wobs: list[float], rpms: list[float], episodes: int, seed: int,
-             randomize: dict | None, t_end: float, extra: dict[str, Any], deterministic: bool = True,
-             log=print):
+def evaluate(
+    specs: list[PolicySpec],
+    wobs: list[float],
+    rpms: list[float],
+    episodes: int,
+    seed: int,
+    randomize: dict | None,
+    t_end: float,
+    extra: dict[str, Any],
+    deterministic: bool = True,
+    log=print,
+):
     """Run everything; returns (rows for the CSV, trajectories of episode 0 keyed by (policy, wob, rpm))."""
     from agents.callbacks import episode_metrics
 
@@ -190,13 +219,25 @@ def evaluate(specs: list[PolicySpec], wobs: list[float], rpms: list[float], epis
                 trajs, w_ref, wob_ref, dt = rollout(spec, kw, seeds, deterministic)
                 for e, traj in enumerate(trajs):
                     m = episode_metrics(traj, traj.get("omega_ref", w_ref), traj.get("wob_ref", wob_ref))
-                    rows.append({"policy": spec.name, "wob_kn": wob, "rpm": rpm, "episode": e, **m,
-                                 "control_dt": dt, "seed": seeds[e],
-                                 "terminated": bool(traj["terminated"]), **traj["drawn"]})
+                    rows.append(
+                        {
+                            "policy": spec.name,
+                            "wob_kn": wob,
+                            "rpm": rpm,
+                            "episode": e,
+                            **m,
+                            "control_dt": dt,
+                            "seed": seeds[e],
+                            "terminated": bool(traj["terminated"]),
+                            **traj["drawn"],
+                        }
+                    )
                 curves[(spec.name, wob, rpm)] = trajs[0]
-                js = [r["J"] for r in rows[-len(trajs):]]
-                log(f"[eval] {spec.name:>12} WOB {wob:g} kN, {rpm:g} rpm: J = {100 * np.mean(js):.2f} % "
-                    f"({len(trajs)} ep, {time.perf_counter() - t0:.1f} s)")
+                js = [r["J"] for r in rows[-len(trajs) :]]
+                log(
+                    f"[eval] {spec.name:>12} WOB {wob:g} kN, {rpm:g} rpm: J = {100 * np.mean(js):.2f} % "
+                    f"({len(trajs)} ep, {time.perf_counter() - t0:.1f} s)"
+                )
     return rows, curves
 
 
@@ -223,7 +264,10 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 def markdown_table(summary: list[dict[str, Any]]) -> str:
     head = ["policy", "WOB (kN)", "rpm"] + [h for _, h, _ in TABLE_COLUMNS]
-    lines = ["| " + " | ".join(head) + " |", "|" + "|".join(["---"] * 3 + ["---:"] * len(TABLE_COLUMNS)) + "|"]
+    lines = [
+        "| " + " | ".join(head) + " |",
+        "|" + "|".join(["---"] * 3 + ["---:"] * len(TABLE_COLUMNS)) + "|",
+    ]
     for s in summary:
         cells = [s["policy"], f"{s['wob_kn']:g}", f"{s['rpm']:g}"]
         for k, _, fmt in TABLE_COLUMNS:
@@ -236,8 +280,17 @@ def markdown_table(summary: list[dict[str, Any]]) -> str:
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     from drill_env.metrics import METRIC_NAMES
 
-    cols = ["policy", "wob_kn", "rpm", "episode", *METRIC_NAMES, "control_dt", "seed", "terminated",
-            *DRAWN_COLUMNS]
+    cols = [
+        "policy",
+        "wob_kn",
+        "rpm",
+        "episode",
+        *METRIC_NAMES,
+        "control_dt",
+        "seed",
+        "terminated",
+        *DRAWN_COLUMNS,
+    ]
     with open(path, "w", newline="") as fh:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
@@ -288,8 +341,13 @@ def plot_j_bars(path: Path, summary, specs, wobs, rpms) -> None:
     for k, spec in enumerate(specs):
         vals = [100 * by[(spec.name, w, r)]["J"] for r in rpms for w in wobs]
         errs = [100 * by[(spec.name, w, r)]["J_std"] for r in rpms for w in wobs]
-        bars = ax.bar(x + (k - (len(specs) - 1) / 2) * width, vals, width, yerr=errs if any(errs) else None,
-                      label=spec.name)
+        bars = ax.bar(
+            x + (k - (len(specs) - 1) / 2) * width,
+            vals,
+            width,
+            yerr=errs if any(errs) else None,
+            label=spec.name,
+        )
         ax.bar_label(bars, fmt="%.1f", fontsize=7)
     ax.set_xticks(x, labels)
     ax.set_ylabel("J (%)")
@@ -311,14 +369,18 @@ def comparison_notes(summary, specs) -> list[str]:
         for s in summary:
             if s["policy"] != spec.name:
                 continue
-            parts = [f"J {100 * s['J']:.2f} %, mean WOB {s['mean_wob_kn']:.1f} kN, ROP ratio {s['rop_ratio']:.3f}"]
+            parts = [
+                f"J {100 * s['J']:.2f} %, mean WOB {s['mean_wob_kn']:.1f} kN, ROP ratio {s['rop_ratio']:.3f}"
+            ]
             for b in base:
                 r = by.get((b.name, s["wob_kn"], s["rpm"]))
                 if r is None:
                     continue
                 verdict = "better than" if s["J"] < r["J"] else "worse than"
                 parts.append(f"{verdict} `{b.name}` (J {100 * r['J']:.2f} %, ROP ratio {r['rop_ratio']:.3f})")
-            notes.append(f"- **{spec.name}** at {s['wob_kn']:g} kN / {s['rpm']:g} rpm: " + "; ".join(parts) + ".")
+            notes.append(
+                f"- **{spec.name}** at {s['wob_kn']:g} kN / {s['rpm']:g} rpm: " + "; ".join(parts) + "."
+            )
     return notes
 
 
@@ -328,8 +390,10 @@ def write_report(out: Path, summary, specs, wobs, rpms, args, command: str, plot
         "",
         f"Command: `{command}`",
         "",
-        f"Scenario: WOB_ref {', '.join(f'{w:g}' for w in wobs)} kN; omega_ref {', '.join(f'{r:g}' for r in rpms)} rpm; "
-        f"{args.t_end:g} s from free rotation at the env's initial speed (paper section 4.1); {args.episodes} "
+        f"Scenario: WOB_ref {', '.join(f'{w:g}' for w in wobs)} kN; "
+        f"omega_ref {', '.join(f'{r:g}' for r in rpms)} rpm; "
+        f"{args.t_end:g} s from free rotation at the env's initial speed (paper section 4.1); "
+        f"{args.episodes} "
         f"episode(s) per case, reset seeds {args.seed}..{args.seed + args.episodes - 1}"
         + (f"; domain randomization {args.randomize_dict}" if args.randomize_dict else "; no randomization")
         + ". Metrics: `drill_env.metrics` over the whole episode (J is eq. 5 in percent).",
@@ -340,19 +404,38 @@ def write_report(out: Path, summary, specs, wobs, rpms, args, command: str, plot
     for spec in specs:
         dts = sorted({s["control_dt"] for s in summary if s["policy"] == spec.name})
         if spec.kind == "agent":
-            lines.append(f"- `{spec.name}`: {spec.describe(wobs[0])}; control tick {', '.join(f'{d:g}' for d in dts)} s")
+            lines.append(
+                f"- `{spec.name}`: {spec.describe(wobs[0])}; "
+                f"control tick {', '.join(f'{d:g}' for d in dts)} s"
+            )
         else:
             gains = "; ".join(f"{w:g} kN: {spec.describe(w)}" for w in wobs)
             what = "PI, Table 3 gains" if spec.kind == "pi" else "PI + dynamic WOB, section 4.3 gains"
-            lines.append(f"- `{spec.name}` ({what}): {gains}; control tick {', '.join(f'{d:g}' for d in dts)} s")
-    lines += ["", "## Results", "", markdown_table(summary), "",
-              "Per-episode rows: [results.csv](results.csv). Lower WOB buys smoothness at the cost of drilling "
-              "speed: compare mean WOB and ROP ratio (mean WOB·ω_b over WOB_ref·ω_ref) alongside J.", ""]
+            lines.append(
+                f"- `{spec.name}` ({what}): {gains}; control tick {', '.join(f'{d:g}' for d in dts)} s"
+            )
+    lines += [
+        "",
+        "## Results",
+        "",
+        markdown_table(summary),
+        "",
+        "Per-episode rows: [results.csv](results.csv). Lower WOB buys smoothness at the cost of drilling "
+        "speed: compare mean WOB and ROP ratio (mean WOB·ω_b over WOB_ref·ω_ref) alongside J.",
+        "",
+    ]
     notes = comparison_notes(summary, specs)
     if notes:
         lines += ["## Where the agents stand", "", *notes, ""]
     if plots:
-        lines += ["## Plots", "", "![bit speed vs time](bit_rpm.png)", "", "![J per policy and WOB](J_bar.png)", ""]
+        lines += [
+            "## Plots",
+            "",
+            "![bit speed vs time](bit_rpm.png)",
+            "",
+            "![J per policy and WOB](J_bar.png)",
+            "",
+        ]
     path = out / "report.md"
     path.write_text("\n".join(lines))
     return path
@@ -390,8 +473,17 @@ def run(args) -> int:
                 env.close()
     out = Path(args.out) if args.out else Path("results") / ("eval_" + "_".join(s.name for s in specs))
     out.mkdir(parents=True, exist_ok=True)
-    rows, curves = evaluate(specs, args.wob_kn, args.rpm, args.episodes, args.seed, randomize, args.t_end, extra,
-                            deterministic=not args.stochastic)
+    rows, curves = evaluate(
+        specs,
+        args.wob_kn,
+        args.rpm,
+        args.episodes,
+        args.seed,
+        randomize,
+        args.t_end,
+        extra,
+        deterministic=not args.stochastic,
+    )
     summary = summarize(rows)
     table = markdown_table(summary)
     write_csv(out / "results.csv", rows)
@@ -402,12 +494,22 @@ def run(args) -> int:
         plot_j_bars(out / "J_bar.png", summary, specs, args.wob_kn, args.rpm)
     import shlex
 
-    report = write_report(out, summary, specs, args.wob_kn, args.rpm, args,
-                          shlex.join(["python", "evaluate.py", *sys.argv[1:]]), plots)
+    report = write_report(
+        out,
+        summary,
+        specs,
+        args.wob_kn,
+        args.rpm,
+        args,
+        shlex.join(["python", "evaluate.py", *sys.argv[1:]]),
+        plots,
+    )
     print()
     print(table)
-    print(f"written: {out / 'results.csv'}, {out / 'table.md'}, {report}"
-          + (f", {out / 'bit_rpm.png'}, {out / 'J_bar.png'}" if plots else ""))
+    print(
+        f"written: {out / 'results.csv'}, {out / 'table.md'}, {report}"
+        + (f", {out / 'bit_rpm.png'}, {out / 'J_bar.png'}" if plots else "")
+    )
     return 0
 
 

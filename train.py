@@ -50,29 +50,56 @@ class _Parser(argparse.ArgumentParser):
 
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(prog="train.py", description=__doc__.split("\n\n")[0],
-                formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = _Parser(
+        prog="train.py",
+        description=__doc__.split("\n\n")[0],
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
     p.add_argument("--algo", choices=ALGOS, help="algorithm (required unless --resume)")
     p.add_argument("--env", default=ENV_ID, help="gymnasium env id (the YAML section to read)")
-    p.add_argument("--gym-packages", nargs="*", default=[], metavar="MODULE",
-                   help="extra modules to import first (they may register other env ids)")
-    p.add_argument("--env-kwargs", nargs="*", metavar="KEY=VALUE", default=[],
-                   help="env kwargs on top of the YAML's env_kwargs (values parsed as YAML: 0.1, true, [1, 2])")
-    p.add_argument("--eval-env-kwargs", nargs="*", metavar="KEY=VALUE", default=[],
-                   help="override the paper scenario of the evaluation env (e.g. t_end=5 for a smoke test)")
+    p.add_argument(
+        "--gym-packages",
+        nargs="*",
+        default=[],
+        metavar="MODULE",
+        help="extra modules to import first (they may register other env ids)",
+    )
+    p.add_argument(
+        "--env-kwargs",
+        nargs="*",
+        metavar="KEY=VALUE",
+        default=[],
+        help="env kwargs on top of the YAML's env_kwargs (values parsed as YAML: 0.1, true, [1, 2])",
+    )
+    p.add_argument(
+        "--eval-env-kwargs",
+        nargs="*",
+        metavar="KEY=VALUE",
+        default=[],
+        help="override the paper scenario of the evaluation env (e.g. t_end=5 for a smoke test)",
+    )
     p.add_argument("--timesteps", type=int, help="total env steps (default: the YAML's n_timesteps)")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--n-envs", type=int, help="parallel envs (default: the YAML's n_envs)")
     p.add_argument("--hyperparams", help="YAML file (default: agents/hyperparams/<algo>.yml)")
-    p.add_argument("--params", nargs="*", metavar="KEY=VALUE", default=[],
-                   help="override algorithm hyperparameters, e.g. learning_starts=100 'policy_kwargs={net_arch: [16]}'")
+    p.add_argument(
+        "--params",
+        nargs="*",
+        metavar="KEY=VALUE",
+        default=[],
+        help="override algorithm hyperparameters, e.g. learning_starts=100 'policy_kwargs={net_arch: [16]}'",
+    )
     p.add_argument("--run-dir", help="run folder (default: runs/<algo>_<timestamp>)")
     p.add_argument("--resume", metavar="DIR", help="continue the run in DIR from its latest checkpoint")
     p.add_argument("--device", choices=("cpu", "cuda", "auto"), default="cpu")
     p.add_argument("--eval-freq", type=int, help="env steps between paper-scenario evaluations (YAML eval_freq)")
     p.add_argument("--checkpoint-freq", type=int, help="env steps between checkpoints (YAML checkpoint_freq)")
-    p.add_argument("--torch-threads", type=int, default=1,
-                   help="torch intra-op threads (1 is fastest for these small nets on a shared machine)")
+    p.add_argument(
+        "--torch-threads",
+        type=int,
+        default=1,
+        help="torch intra-op threads (1 is fastest for these small nets on a shared machine)",
+    )
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2))
     return p
@@ -88,8 +115,10 @@ def resolve_config(args) -> dict[str, Any]:
     cfg = copy.deepcopy(section)
     cfg["env_kwargs"] = {**(section.get("env_kwargs") or {}), **parse_kv(args.env_kwargs, "--env-kwargs")}
     cfg["hyperparameters"] = {**(section.get("hyperparameters") or {}), **parse_kv(args.params, "--params")}
-    cfg["eval_env_kwargs"] = {**(section.get("eval_env_kwargs") or {}),
-                              **parse_kv(args.eval_env_kwargs, "--eval-env-kwargs")}
+    cfg["eval_env_kwargs"] = {
+        **(section.get("eval_env_kwargs") or {}),
+        **parse_kv(args.eval_env_kwargs, "--eval-env-kwargs"),
+    }
     if args.n_envs is not None:
         cfg["n_envs"] = args.n_envs
     if args.timesteps is not None:
@@ -126,8 +155,12 @@ def make_training_env(cfg: dict[str, Any], vecnormalize_path: Path | None = None
     from stable_baselines3.common.vec_env import VecNormalize
 
     make_env(cfg["env_kwargs"], cfg["env_id"]).close()  # validates the kwargs (one clear error line)
-    venv = make_vec_env(cfg["env_id"], n_envs=cfg["n_envs"], seed=cfg["seed"],
-                        env_kwargs=make_kwargs(cfg["env_kwargs"], cfg["env_id"]))
+    venv = make_vec_env(
+        cfg["env_id"],
+        n_envs=cfg["n_envs"],
+        seed=cfg["seed"],
+        env_kwargs=make_kwargs(cfg["env_kwargs"], cfg["env_id"]),
+    )
     gamma = cfg["hyperparameters"].get("gamma", 0.99)
     nkw = normalize_kwargs(cfg.get("normalize"), gamma)
     if nkw is not None:
@@ -210,6 +243,13 @@ def train(args) -> int:
         fh.write(command_line() + "\n")
 
     Algo = _algo_class(algo)
+    warmup = cfg.get("warmup")
+    if warmup:
+        if algo != "sac":
+            raise CLIError(f"warmup is implemented for sac only, not {algo}")
+        from agents.warmup import PIWarmupSAC
+
+        Algo = PIWarmupSAC
     if ckpt is not None:
         try:
             model = Algo.load(ckpt.model, env=venv, device=args.device, tensorboard_log=str(run.tb))
@@ -220,10 +260,23 @@ def train(args) -> int:
         print(f"[train] resuming {run.root} from {ckpt.model.name} ({ckpt.steps} steps)", flush=True)
     else:
         try:
-            model = Algo(cfg.get("policy", "MlpPolicy"), venv, seed=cfg["seed"], device=args.device,
-                         tensorboard_log=str(run.tb), verbose=args.verbose, **hp)
+            model = Algo(
+                cfg.get("policy", "MlpPolicy"),
+                venv,
+                seed=cfg["seed"],
+                device=args.device,
+                tensorboard_log=str(run.tb),
+                verbose=args.verbose,
+                **hp,
+            )
         except TypeError as exc:
             raise CLIError(f"hyperparameters for {algo}: {exc}") from None
+    if warmup:
+        from agents.warmup import PIWarmup
+
+        if not isinstance(warmup, dict) or set(warmup) - {"kp", "ki", "noise"}:
+            raise CLIError(f"warmup = {warmup!r}: expected a mapping with keys kp, ki (ranges) and noise")
+        model.warmup = PIWarmup(cfg["n_envs"], cfg["env_kwargs"], seed=cfg["seed"], **warmup)
     if args.device == "cuda" and str(model.device) == "cpu":
         print("[train] warning: CUDA not available, training on the CPU", file=sys.stderr)
 
@@ -233,24 +286,43 @@ def train(args) -> int:
 
     n_envs = cfg["n_envs"]
     stop = StopOnSignal()
-    callbacks = CallbackList([
-        CheckpointCallback(save_freq=max(cfg["checkpoint_freq"] // n_envs, 1), save_path=str(run.checkpoints),
-                           name_prefix="ckpt", save_replay_buffer=True, save_vecnormalize=True),
-        PaperEvalCallback(eval_env, cfg["eval_freq"], run.root, seed=cfg["seed"], verbose=1),
-        stop,
-    ])
+    callbacks = CallbackList(
+        [
+            CheckpointCallback(
+                save_freq=max(cfg["checkpoint_freq"] // n_envs, 1),
+                save_path=str(run.checkpoints),
+                name_prefix="ckpt",
+                save_replay_buffer=True,
+                save_vecnormalize=True,
+            ),
+            PaperEvalCallback(
+                eval_env, cfg["eval_freq"], run.root, seed=cfg["seed"], verbose=1, wob_kn=cfg.get("eval_wob_kn")
+            ),
+            stop,
+        ]
+    )
     total = int(cfg["n_timesteps"])
     remaining = total - int(model.num_timesteps)
     if remaining <= 0:
-        print(f"[train] {run.root} already has {model.num_timesteps} >= {total} steps; nothing to do", flush=True)
+        print(
+            f"[train] {run.root} already has {model.num_timesteps} >= {total} steps; nothing to do",
+            flush=True,
+        )
         return 0
-    print(f"[train] {algo.upper()} on {cfg['env_id']} {json.dumps(cfg['env_kwargs'])}: {remaining} steps "
-          f"-> {run.root}", flush=True)
+    print(
+        f"[train] {algo.upper()} on {cfg['env_id']} {json.dumps(cfg['env_kwargs'])}: {remaining} steps -> {run.root}",
+        flush=True,
+    )
     stop.install()
     t0 = time.perf_counter()
     try:
-        model.learn(remaining, callback=callbacks, progress_bar=not args.no_progress,
-                    reset_num_timesteps=not resumed, tb_log_name=algo.upper())
+        model.learn(
+            remaining,
+            callback=callbacks,
+            progress_bar=not args.no_progress,
+            reset_num_timesteps=not resumed,
+            tb_log_name=algo.upper(),
+        )
     except KeyboardInterrupt:
         stop.stop_requested = True  # second Ctrl-C: fall through to the checkpoint below
     finally:
@@ -258,8 +330,11 @@ def train(args) -> int:
     wall = time.perf_counter() - t0
     if stop.stop_requested:
         c = save_checkpoint(model, run.checkpoints)
-        print(f"[train] interrupted at {model.num_timesteps} steps; checkpoint {c.model} saved; continue with: "
-              f"python train.py --resume {run.root}", flush=True)
+        print(
+            f"[train] interrupted at {model.num_timesteps} steps; checkpoint {c.model} saved; continue with: "
+            f"python train.py --resume {run.root}",
+            flush=True,
+        )
         return 130
     model.save(run.model)
     vn = model.get_vec_normalize_env()
@@ -267,8 +342,12 @@ def train(args) -> int:
         vn.save(str(run.vecnormalize))
     save_checkpoint(model, run.checkpoints)
     done = model.num_timesteps - (total - remaining)
-    print(f"[train] done: {model.num_timesteps} steps in {wall:.0f} s ({done / max(wall, 1e-9):.0f} env-steps/s); "
-          f"final model {run.model}, best model {run.best_model}", flush=True)
+    print(
+        f"[train] done: {model.num_timesteps} steps in {wall:.0f} s "
+        f"({done / max(wall, 1e-9):.0f} env-steps/s); "
+        f"final model {run.model}, best model {run.best_model}",
+        flush=True,
+    )
     return 0
 
 

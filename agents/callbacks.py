@@ -17,12 +17,14 @@ from drill_env.metrics import METRIC_NAMES
 TRAJ_KEYS = ("t", "omega_bit", "torque_table", "wob", "stuck")
 
 
-def run_episode(env, policy, seed: int | None = None, deterministic: bool = True) -> dict[str, np.ndarray]:
+def run_episode(
+    env, policy, seed: int | None = None, deterministic: bool = True, options: dict | None = None
+) -> dict[str, np.ndarray]:
     """Roll one episode of a single (non-vector) env; the trajectory (t = 0 included) as arrays.
 
     ``policy`` has SB3's ``predict(obs, state, episode_start, deterministic)``.
     """
-    obs, info = env.reset(seed=seed)
+    obs, info = env.reset(seed=seed, options=options)
     rows = {k: [info[k]] for k in TRAJ_KEYS} if all(k in info for k in TRAJ_KEYS) else {k: [] for k in TRAJ_KEYS}
     rewards = []
     state = None
@@ -72,11 +74,25 @@ class PaperEvalCallback(BaseCallback):
     ROP ratio, ...), with a TensorBoard custom-scalars layout grouping them. Saves the model with the
     lowest eval J as ``best_model.zip`` (and its VecNormalize statistics as ``best_vecnormalize.pkl``),
     its metrics in ``best.json``.
+
+    With ``wob_kn`` (a list of WOB_ref values, kN) the policy is also run at each of them, logging
+    ``eval/J_<W>kN`` and their mean ``eval/J_mean``, and the best model is the one with the lowest J_mean.
     """
 
-    def __init__(self, eval_env, eval_freq: int, run_root: Path, n_episodes: int = 1, seed: int = 0,
-                 verbose: int = 0):
+    def __init__(
+        self,
+        eval_env,
+        eval_freq: int,
+        run_root: Path,
+        n_episodes: int = 1,
+        seed: int = 0,
+        verbose: int = 0,
+        wob_kn: list[float] | None = None,
+    ):
         super().__init__(verbose)
+        self.wob_kn = [float(w) for w in (wob_kn or [])]
+        self.paper_wob_kn = float(eval_env.unwrapped.scenario.wob_kn)
+        self.select_key = "J_mean" if self.wob_kn else "J"
         self.eval_env = eval_env
         self.eval_freq = int(eval_freq)
         self.root = Path(run_root)
@@ -88,7 +104,7 @@ class PaperEvalCallback(BaseCallback):
         best = self.root / "best.json"
         if best.is_file():
             try:
-                self.best_j = float(json.loads(best.read_text())["J"])
+                self.best_j = float(json.loads(best.read_text())[self.select_key])
             except (ValueError, KeyError):
                 pass
 
@@ -103,23 +119,38 @@ class PaperEvalCallback(BaseCallback):
 
         for fmt in self.logger.output_formats:
             if isinstance(fmt, TensorBoardOutputFormat):
-                fmt.writer.add_custom_scalars({
-                    "drill (paper scenario)": {
-                        "J and stick fraction": ["Multiline", ["eval/J", "eval/stick_fraction"]],
-                        "mean WOB (kN)": ["Multiline", ["eval/mean_wob_kn"]],
-                        "ROP ratio": ["Multiline", ["eval/rop_ratio"]],
-                        "max bit rpm": ["Multiline", ["eval/max_bit_rpm"]],
+                fmt.writer.add_custom_scalars(
+                    {
+                        "drill (paper scenario)": {
+                            "J and stick fraction": ["Multiline", ["eval/J", "eval/stick_fraction"]],
+                            "mean WOB (kN)": ["Multiline", ["eval/mean_wob_kn"]],
+                            "ROP ratio": ["Multiline", ["eval/rop_ratio"]],
+                            "max bit rpm": ["Multiline", ["eval/max_bit_rpm"]],
+                        }
                     }
-                })
+                )
 
-    def evaluate(self) -> dict[str, float]:
+    def _evaluate_at(self, wob_kn: float) -> dict[str, float]:
         env = self.eval_env.unwrapped
         policy = _PolicyOnRaw(self.model)
         ms = []
         for ep in range(self.n_episodes):
-            traj = run_episode(self.eval_env, policy, seed=self.seed + ep)
+            traj = run_episode(self.eval_env, policy, seed=self.seed + ep, options={"wob_kn": wob_kn})
             ms.append(episode_metrics(traj, env.omega_ref, env.wob_ref))
         return {k: float(np.mean([m[k] for m in ms])) for k in METRIC_NAMES}
+
+    def evaluate(self) -> dict[str, float]:
+        """Metrics on the paper scenario, plus ``J_<W>kN`` and ``J_mean`` over ``wob_kn`` if given."""
+        m = self._evaluate_at(self.paper_wob_kn)
+        if self.wob_kn:
+            js = []
+            for w in self.wob_kn:
+                j = m["J"] if w == self.paper_wob_kn else self._evaluate_at(w)["J"]
+                m[f"J_{w:g}kN"] = j
+                js.append(j)
+            m["J_mean"] = float(np.mean(js))
+            self._evaluate_at(self.paper_wob_kn)  # leave the env on the paper scenario (options persist)
+        return m
 
     def _on_step(self) -> bool:
         if self.num_timesteps - self._last_eval < self.eval_freq:
@@ -130,17 +161,23 @@ class PaperEvalCallback(BaseCallback):
         for k, v in m.items():
             self.logger.record(f"eval/{k}", v)
         self.logger.record("eval/J_percent", 100.0 * m["J"])
-        if m["J"] < self.best_j:
-            self.best_j = m["J"]
+        if m[self.select_key] < self.best_j:
+            self.best_j = m[self.select_key]
             self.model.save(self.root / "best_model.zip")
             vn = self.model.get_vec_normalize_env()
             if vn is not None:
                 vn.save(str(self.root / "best_vecnormalize.pkl"))
             (self.root / "best.json").write_text(json.dumps({**m, "num_timesteps": int(self.num_timesteps)}))
-        self.logger.record("eval/best_J", self.best_j)
+        self.logger.record(f"eval/best_{self.select_key}", self.best_j)
         if self.verbose:
-            print(f"[eval] {self.num_timesteps} steps: J = {100 * m['J']:.2f} %  (best {100 * self.best_j:.2f} %)"
-                  f"  mean WOB {m['mean_wob_kn']:.1f} kN  ROP ratio {m['rop_ratio']:.3f}", flush=True)
+            per_wob = "".join(f"  {w:g} kN: {100 * m[f'J_{w:g}kN']:.1f} %" for w in self.wob_kn)
+            print(
+                f"[eval] {self.num_timesteps} steps: J = {100 * m['J']:.2f} %"
+                f"  mean WOB {m['mean_wob_kn']:.1f} kN  ROP ratio {m['rop_ratio']:.3f}"
+                + (f" |{per_wob}  mean {100 * m['J_mean']:.2f} %" if self.wob_kn else "")
+                + f"  (best {self.select_key} {100 * self.best_j:.2f} %)",
+                flush=True,
+            )
         self.logger.dump(self.num_timesteps)
         return True
 

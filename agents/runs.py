@@ -7,7 +7,8 @@ A run folder (``runs/<algo>_<timestamp>`` by default) holds::
     model.zip             final model              vecnormalize.pkl       its VecNormalize statistics
     best_model.zip        best model on eval J     best_vecnormalize.pkl  its statistics
     best.json             eval metrics of the best model
-    checkpoints/          ckpt_<N>_steps.zip, ckpt_replay_buffer_<N>_steps.pkl, ckpt_vecnormalize_<N>_steps.pkl
+    checkpoints/          ckpt_<N>_steps.zip, ckpt_replay_buffer_<N>_steps.pkl,
+                          ckpt_vecnormalize_<N>_steps.pkl
     tb/                   TensorBoard logs (one curve, continued across resumes)
 
 Shipped models (``agents/pretrained/<name>/``) use the same names for ``model.zip``, ``vecnormalize.pkl``
@@ -34,8 +35,19 @@ SCENARIO_KWARGS = ("wob_kn", "rpm", "initial_rpm", "t_end", "randomize", "render
 CKPT_PREFIX = "ckpt"
 _CKPT_RE = re.compile(rf"^{CKPT_PREFIX}_(\d+)_steps\.zip$")
 #: Keys a per-env-id section of a hyperparameter YAML may hold besides ``hyperparameters``.
-CONFIG_KEYS = ("n_timesteps", "policy", "n_envs", "normalize", "env_kwargs", "eval_env_kwargs", "eval_freq",
-               "checkpoint_freq", "hyperparameters")
+CONFIG_KEYS = (
+    "n_timesteps",
+    "policy",
+    "n_envs",
+    "normalize",
+    "env_kwargs",
+    "eval_env_kwargs",
+    "eval_freq",
+    "eval_wob_kn",
+    "checkpoint_freq",
+    "warmup",
+    "hyperparameters",
+)
 
 
 class CLIError(Exception):
@@ -47,7 +59,7 @@ class CLIError(Exception):
 
 
 def parse_value(text: str) -> Any:
-    """A command-line value: YAML scalar / list / mapping (``3``, ``0.1``, ``true``, ``[64, 64]``, ``{a: 1}``)."""
+    """A command-line value, parsed as YAML: ``3``, ``0.1``, ``1e-3``, ``true``, ``[64, 64]``, ``{a: 1}``."""
     try:
         value = yaml.safe_load(text)
     except yaml.YAMLError:
@@ -288,7 +300,7 @@ def latest_checkpoint(ckpt_dir: Path) -> Checkpoint | None:
 
 
 def save_checkpoint(model, ckpt_dir: Path) -> Checkpoint:
-    """Save model, replay buffer (off-policy algorithms) and VecNormalize stats under CheckpointCallback names."""
+    """Save model, replay buffer (off-policy) and VecNormalize stats under CheckpointCallback's names."""
     ckpt_dir.mkdir(parents=True, exist_ok=True)
     c = checkpoint_paths(ckpt_dir, int(model.num_timesteps))
     model.save(c.model)
@@ -334,7 +346,10 @@ class LoadedAgent:
 def _resolve_model_files(path: Path) -> tuple[Path, Path | None, Path | None]:
     """(model zip, VecNormalize pickle or None, config.yml or None) for a run / pretrained folder or a zip."""
     if path.is_dir():
-        for model_name, vn_name in (("best_model.zip", "best_vecnormalize.pkl"), ("model.zip", "vecnormalize.pkl")):
+        for model_name, vn_name in (
+            ("best_model.zip", "best_vecnormalize.pkl"),
+            ("model.zip", "vecnormalize.pkl"),
+        ):
             if (path / model_name).is_file():
                 model, vn = path / model_name, path / vn_name
                 break
@@ -403,8 +418,9 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
     elif cfg.get("normalize"):
         raise CLIError(f"{model_path}: trained with VecNormalize but its statistics file is missing")
     label = name or (path.name.removesuffix(".zip") if path.is_file() else path.name)
-    return LoadedAgent(label, model, obs_rms, clip_obs, eps, agent_env_kwargs(cfg.get("env_kwargs", {})), algo,
-                       model_path)
+    return LoadedAgent(
+        label, model, obs_rms, clip_obs, eps, agent_env_kwargs(cfg.get("env_kwargs", {})), algo, model_path
+    )
 
 
 def _sniff_algo(model_path: Path) -> str:
@@ -442,8 +458,9 @@ def check_spaces(agent: LoadedAgent, env) -> None:
             hint = ""
             if what == "observation":
                 hint = f" (this env has obs_mode {agent.env_kwargs.get('obs_mode', 'surface')!r})"
-            raise CLIError(f"{agent.path}: the model was trained for {what} space {_space(ms)} but the env's is "
-                           f"{_space(es)}{hint}")
+            raise CLIError(
+                f"{agent.path}: the model was trained for {what} space {_space(ms)} but the env's is {_space(es)}{hint}"
+            )
 
 
 def _space(sp) -> str:

@@ -52,8 +52,14 @@ def time_learn(algo: str, steps: int, control_dt: float) -> dict[str, float]:
 
     torch.set_num_threads(1)
     sec = load_hyperparams(default_hyperparams_path(algo))
-    cfg = {"env_id": "DrillString-v0", "seed": 0, "n_envs": sec["n_envs"], "normalize": sec["normalize"],
-           "env_kwargs": {**sec["env_kwargs"], "control_dt": control_dt}, "hyperparameters": sec["hyperparameters"]}
+    cfg = {
+        "env_id": "DrillString-v0",
+        "seed": 0,
+        "n_envs": sec["n_envs"],
+        "normalize": sec["normalize"],
+        "env_kwargs": {**sec["env_kwargs"], "control_dt": control_dt},
+        "hyperparameters": sec["hyperparameters"],
+    }
     hp = train._policy_kwargs(cfg["hyperparameters"])
     if algo == "sac":
         hp["learning_starts"] = min(hp.get("learning_starts", 100), steps // 10)
@@ -87,9 +93,16 @@ def time_learn(algo: str, steps: int, control_dt: float) -> dict[str, float]:
     model.learn(steps, progress_bar=False)
     wall = time.perf_counter() - t0
     n = model.num_timesteps
-    return {"steps": n, "wall": wall, "rate": n / wall, "env": acc["env"], "updates": acc["updates"],
-            "rest": wall - acc["env"] - acc["updates"], "n_envs": cfg["n_envs"],
-            "grad_steps": _grad_steps(model)}
+    return {
+        "steps": n,
+        "wall": wall,
+        "rate": n / wall,
+        "env": acc["env"],
+        "updates": acc["updates"],
+        "rest": wall - acc["env"] - acc["updates"],
+        "n_envs": cfg["n_envs"],
+        "grad_steps": _grad_steps(model),
+    }
 
 
 def _grad_steps(model) -> int:
@@ -106,12 +119,17 @@ def main(argv=None) -> None:
     for algo in ("sac", "ppo"):
         r = time_learn(algo, args.steps, args.control_dt)
         w = r["wall"]
-        print(f"{algo.upper()} learn() {r['steps']} env-steps in {w:.1f} s with {r['n_envs']} env(s): "
-              f"{r['rate']:,.0f} env-steps/s; {r['grad_steps']} gradient steps "
-              f"({r['grad_steps'] / w:,.0f}/s)")
-        print(f"    env step {r['env']:.2f} s ({100 * r['env'] / w:.0f} %), gradient updates {r['updates']:.2f} s "
-              f"({100 * r['updates'] / w:.0f} %), rest (inference, buffers, callbacks) {r['rest']:.2f} s "
-              f"({100 * r['rest'] / w:.0f} %)")
+        print(
+            f"{algo.upper()} learn() {r['steps']} env-steps in {w:.1f} s with {r['n_envs']} env(s): "
+            f"{r['rate']:,.0f} env-steps/s; {r['grad_steps']} gradient steps "
+            f"({r['grad_steps'] / w:,.0f}/s)"
+        )
+        print(
+            f"    env step {r['env']:.2f} s ({100 * r['env'] / w:.0f} %), "
+            f"gradient updates {r['updates']:.2f} s "
+            f"({100 * r['updates'] / w:.0f} %), rest (inference, buffers, callbacks) {r['rest']:.2f} s "
+            f"({100 * r['rest'] / w:.0f} %)"
+        )
 
 
 if __name__ == "__main__":

@@ -29,7 +29,7 @@ def test_baselines_match_continuous_simulation_and_outputs(tmp_path):
     out = tmp_path / "ev"
     assert evaluate.main(["--policy", "pi", "dynwob", "--wob-kn", "120", "--out", str(out)]) == 0
     rows = read_rows(out / "results.csv")
-    assert list(rows[0])[:4 + len(METRIC_NAMES)] == ["policy", "wob_kn", "rpm", "episode", *METRIC_NAMES]
+    assert list(rows[0])[: 4 + len(METRIC_NAMES)] == ["policy", "wob_kn", "rpm", "episode", *METRIC_NAMES]
     by = {r["policy"]: r for r in rows}
     for pol, kp, ki, kw in (("pi", 675, 175, 0.0), ("dynwob", 675, 175, 1.4)):
         ref = simulate(Scenario(wob_kn=120), Controller(kp=kp, ki=ki, kw_kns=kw)).metrics()
@@ -48,8 +48,27 @@ def test_baselines_match_continuous_simulation_and_outputs(tmp_path):
 def test_same_scenarios_and_seeds_for_every_policy(tmp_path):
     """With randomization, every policy meets the same drawn scenarios; episodes differ from each other."""
     out = tmp_path / "ev"
-    assert evaluate.main(["--policy", "pi", "dynwob", "--wob-kn", "120", "--t-end", "3", "--episodes", "3",
-                          "--randomize", "friction_scale=0.2", "--no-plots", "--out", str(out)]) == 0
+    assert (
+        evaluate.main(
+            [
+                "--policy",
+                "pi",
+                "dynwob",
+                "--wob-kn",
+                "120",
+                "--t-end",
+                "3",
+                "--episodes",
+                "3",
+                "--randomize",
+                "friction_scale=0.2",
+                "--no-plots",
+                "--out",
+                str(out),
+            ]
+        )
+        == 0
+    )
     rows = read_rows(out / "results.csv")
     assert len(rows) == 6
     cols = ("scale_a1", "scale_a2", "scale_beta", "seed")
@@ -77,8 +96,9 @@ def bad_models(tmp_path_factory):
     d = tmp_path_factory.mktemp("models")
     (d / "corrupt.zip").write_bytes(b"PK\x03\x04 this is not a model")
     (d / "text.zip").write_text("hello")
-    SAC("MlpPolicy", "Pendulum-v1", learning_starts=0, buffer_size=10,
-        policy_kwargs={"net_arch": [4]}).save(d / "pendulum.zip")
+    SAC("MlpPolicy", "Pendulum-v1", learning_starts=0, buffer_size=10, policy_kwargs={"net_arch": [4]}).save(
+        d / "pendulum.zip"
+    )
     env = gym.make("DrillString-v0", obs_mode="full")
     SAC("MlpPolicy", env, buffer_size=10, policy_kwargs={"net_arch": [4]}).save(d / "full_obs.zip")
     return d
@@ -95,8 +115,19 @@ def bad_models(tmp_path_factory):
     ],
 )
 def test_unusable_model_is_one_error_line(bad_models, name, needle, tmp_path, capsys):
-    code = evaluate.main(["--policy", "pi", str(bad_models / name), "--wob-kn", "120", "--t-end", "1",
-                          "--out", str(tmp_path / "o")])
+    code = evaluate.main(
+        [
+            "--policy",
+            "pi",
+            str(bad_models / name),
+            "--wob-kn",
+            "120",
+            "--t-end",
+            "1",
+            "--out",
+            str(tmp_path / "o"),
+        ]
+    )
     assert code == 2
     err = capsys.readouterr().err
     lines = err.strip().splitlines()
@@ -111,14 +142,23 @@ def test_full_obs_model_runs_with_its_obs_mode(bad_models, tmp_path):
     (d / "model.zip").write_bytes((bad_models / "full_obs.zip").read_bytes())
     (d / "config.yml").write_text(json.dumps({"algo": "sac", "env_kwargs": {"obs_mode": "full", "t_end": 7}}))
     out = tmp_path / "o"
-    assert evaluate.main(["--policy", str(d), "--wob-kn", "120", "--t-end", "0.5", "--no-plots",
-                          "--out", str(out)]) == 0
+    assert (
+        evaluate.main(
+            ["--policy", str(d), "--wob-kn", "120", "--t-end", "0.5", "--no-plots", "--out", str(out)]
+        )
+        == 0
+    )
     rows = read_rows(out / "results.csv")
     assert len(rows) == 1 and np.isfinite(float(rows[0]["J"]))
 
 
 def test_cli_bad_policy_no_traceback(tmp_path):
-    p = subprocess.run([sys.executable, "evaluate.py", "--policy", str(tmp_path / "nope")], cwd=ROOT,
-                       capture_output=True, text=True, timeout=120)
+    p = subprocess.run(
+        [sys.executable, "evaluate.py", "--policy", str(tmp_path / "nope")],
+        cwd=ROOT,
+        capture_output=True,
+        text=True,
+        timeout=120,
+    )
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr

@@ -27,9 +27,28 @@ TINY = {
 
 
 def tiny_args(algo: str, run_dir: Path, timesteps: int = 200, extra_env=()) -> list[str]:
-    return ["--algo", algo, "--run-dir", str(run_dir), "--timesteps", str(timesteps), "--n-envs", "2",
-            "--env-kwargs", *TINY_ENV, *extra_env, "--params", *TINY[algo],
-            "--eval-env-kwargs", "t_end=2", "--eval-freq", "60", "--checkpoint-freq", "100", "--no-progress"]
+    return [
+        "--algo",
+        algo,
+        "--run-dir",
+        str(run_dir),
+        "--timesteps",
+        str(timesteps),
+        "--n-envs",
+        "2",
+        "--env-kwargs",
+        *TINY_ENV,
+        *extra_env,
+        "--params",
+        *TINY[algo],
+        "--eval-env-kwargs",
+        "t_end=2",
+        "--eval-freq",
+        "60",
+        "--checkpoint-freq",
+        "100",
+        "--no-progress",
+    ]
 
 
 @pytest.mark.parametrize("algo", ["sac", "ppo"])
@@ -38,11 +57,19 @@ def test_smoke_train_save_reload_evaluate(algo, tmp_path):
 
     run = tmp_path / algo
     assert train.main(tiny_args(algo, run)) == 0
-    for name in ("model.zip", "vecnormalize.pkl", "best_model.zip", "best_vecnormalize.pkl", "config.yml",
-                 "command.txt", "best.json"):
+    for name in (
+        "model.zip",
+        "vecnormalize.pkl",
+        "best_model.zip",
+        "best_vecnormalize.pkl",
+        "config.yml",
+        "command.txt",
+        "best.json",
+    ):
         assert (run / name).is_file(), name
     cfg = yaml.safe_load((run / "config.yml").read_text())
-    assert cfg["algo"] == algo and cfg["env_kwargs"] == {"control_dt": 0.1, "t_end": 2}
+    assert cfg["algo"] == algo
+    assert cfg["env_kwargs"]["control_dt"] == 0.1 and cfg["env_kwargs"]["t_end"] == 2  # CLI over YAML
     assert cfg["hyperparameters"]["policy_kwargs"] == {"net_arch": [8]}
     assert "train.py" in (run / "command.txt").read_text()
     assert list((run / "tb").iterdir()), "no TensorBoard log"
@@ -51,11 +78,16 @@ def test_smoke_train_save_reload_evaluate(algo, tmp_path):
     assert (ck.replay_buffer is not None) == (algo == "sac")
 
     agent = load_agent(run)
-    assert agent.env_kwargs == {"control_dt": 0.1}  # the scenario keys (t_end) are the evaluation's
+    assert agent.env_kwargs["control_dt"] == 0.1
+    assert not {"t_end", "randomize", "wob_kn"} & set(agent.env_kwargs)  # the scenario is the evaluation's
     assert agent.obs_rms is not None
     out = tmp_path / "eval"
-    assert evaluate.main(["--policy", str(run), "pi", "--wob-kn", "120", "--t-end", "2", "--no-plots",
-                          "--out", str(out)]) == 0
+    assert (
+        evaluate.main(
+            ["--policy", str(run), "pi", "--wob-kn", "120", "--t-end", "2", "--no-plots", "--out", str(out)]
+        )
+        == 0
+    )
     rows = (out / "results.csv").read_text().splitlines()
     assert rows[0].startswith("policy,wob_kn,rpm,episode,J,stick_fraction,")
     assert len(rows) == 3
@@ -79,8 +111,9 @@ def _one_error_line(err: str) -> str:
 
 
 def test_unknown_algo_cli():
-    p = subprocess.run([sys.executable, "train.py", "--algo", "dqn"], cwd=ROOT, capture_output=True, text=True,
-                       timeout=60)
+    p = subprocess.run(
+        [sys.executable, "train.py", "--algo", "dqn"], cwd=ROOT, capture_output=True, text=True, timeout=60
+    )
     assert p.returncode == 2
     assert "dqn" in _one_error_line(p.stderr)
 
@@ -113,8 +146,14 @@ def test_sigint_leaves_loadable_checkpoint_and_resume_continues(tmp_path):
     run = tmp_path / "sac"
     args = tiny_args("sac", run, timesteps=1_000_000)
     env = {**os.environ, "PYTHONUNBUFFERED": "1"}
-    proc = subprocess.Popen([sys.executable, "train.py", *args], cwd=ROOT, stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=env)
+    proc = subprocess.Popen(
+        [sys.executable, "train.py", *args],
+        cwd=ROOT,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+        env=env,
+    )
     try:
         deadline = time.time() + 60
         for line in proc.stdout:

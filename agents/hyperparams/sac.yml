@@ -1,23 +1,37 @@
-# SAC on DrillString-v0 (rl-baselines3-zoo style: one section per env id).
-# A 0.1 s control tick (1000 decisions per 100 s episode) instead of the env's default 0.01 s: the sampled
-# Table 3 PI loses < 0.2 J points at this tick, and credit assignment over a stick-slip period (~5 s) needs
-# 50 decisions rather than 500. Small networks: the policy is a smooth map of 7 surface measurements.
+# SAC on DrillString-v0 (rl-baselines3-zoo style: one section per env id). Surface observations only.
+#
+# What makes SAC tractable here (each was measured; see agents/pretrained/sac/README.md):
+# * control_dt 0.1 s (1000 decisions per 100 s episode) instead of the env's default 0.01 s: the sampled
+#   Table 3 PI loses < 0.2 J points at this tick, and a stick-slip period (~5 s) spans 50 decisions, not 500.
+# * n_steps 25: 25-step TD targets (2.5 s of reward per backup). With 1-step targets a 0.1 s action barely
+#   moves Q and SAC stalls at J ~ 70-100 %; with 25 it reaches ~12 % at 120 kN within 100k steps.
+# * warmup: for the first learning_starts steps, PI controllers of random gains (agents/warmup.py) act
+#   instead of uniform random actions; uniform random torque spins the bit up to many times the target and
+#   leaves SAC on a stuck-bit plateau (J = 100 %) it does not leave.
+# * torque_max_knm 16: the paper's PI never needs more than 15.2 kN m (160 kN).
+# * randomize wob_kn over 100-160 kN so that one agent serves every paper WOB (trained at 120 kN only it
+#   fails at the others); best model selected on the mean J over the four paper WOBs (eval_wob_kn).
+# * 8 envs, 2 gradient steps per vector step: the simulator is cheap, the gradient steps are not.
+# * a linear actor (net_arch pi: []) -- a PI law is linear in the surface observation -- and a 64x64 critic.
 DrillString-v0:
-  n_timesteps: 200000
+  n_timesteps: 600000
   policy: MlpPolicy
-  n_envs: 1
-  normalize: {norm_obs: true, norm_reward: false}
-  env_kwargs: {control_dt: 0.1}
-  eval_freq: 10000
-  checkpoint_freq: 50000
+  n_envs: 8
+  normalize: {norm_obs: true, norm_reward: true}
+  env_kwargs: {control_dt: 0.1, torque_max_knm: 16, randomize: {wob_kn: [100, 160]}}
+  eval_freq: 20000
+  eval_wob_kn: [100, 120, 140, 160]
+  checkpoint_freq: 100000
+  warmup: {kp: [0, 1000], ki: [0, 300], noise: 0.1}
   hyperparameters:
     learning_rate: 0.001
-    buffer_size: 200000
+    buffer_size: 300000
     batch_size: 256
     gamma: 0.98
+    n_steps: 25
     tau: 0.01
-    learning_starts: 2000
+    learning_starts: 20000
     train_freq: 1
-    gradient_steps: 1
-    ent_coef: auto
-    policy_kwargs: "dict(net_arch=[64, 64])"
+    gradient_steps: 2
+    ent_coef: auto_0.1
+    policy_kwargs: "dict(net_arch=dict(pi=[], qf=[64, 64]))"

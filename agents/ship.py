@@ -1,0 +1,55 @@
+"""Copy a trained run into ``agents/pretrained/<name>/`` (model, VecNormalize stats, config, command).
+
+    python -m agents.ship runs/sac_20250101-120000 sac [--final]
+
+Takes the run's best model (lowest eval J on the paper scenario; ``--final`` for the final one) and writes
+``model.zip``, ``vecnormalize.pkl``, ``config.yml``, ``command.txt`` (the training command) and
+``best.json`` (the eval metrics at selection) into the target folder, which ``evaluate.py`` accepts as a
+policy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import shutil
+import sys
+from pathlib import Path
+
+from agents.runs import CLIError, RunPaths
+
+
+def ship(run_dir: Path, name: str, final: bool = False, root: Path | None = None) -> Path:
+    run = RunPaths(run_dir)
+    model, vn = (run.model, run.vecnormalize) if final else (run.best_model, run.best_vecnormalize)
+    for p in (model, run.config, run.command):
+        if not p.is_file():
+            raise CLIError(f"{p} is missing")
+    dest = (root or Path(__file__).resolve().parent / "pretrained") / name
+    dest.mkdir(parents=True, exist_ok=True)
+    shutil.copyfile(model, dest / "model.zip")
+    if vn.is_file():
+        shutil.copyfile(vn, dest / "vecnormalize.pkl")
+    shutil.copyfile(run.config, dest / "config.yml")
+    shutil.copyfile(run.command, dest / "command.txt")
+    if not final and run.best_json.is_file():
+        shutil.copyfile(run.best_json, dest / "best.json")
+    return dest
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(prog="python -m agents.ship", description=__doc__.split("\n\n")[0])
+    p.add_argument("run_dir", type=Path)
+    p.add_argument("name")
+    p.add_argument("--final", action="store_true", help="ship the final model instead of the best one")
+    args = p.parse_args(argv)
+    try:
+        dest = ship(args.run_dir, args.name, args.final)
+    except CLIError as exc:
+        print(f"agents.ship: error: {exc}", file=sys.stderr)
+        return 2
+    print(f"shipped {args.run_dir} -> {dest}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
