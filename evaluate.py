@@ -90,6 +90,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", help="output folder (default results/eval_<policies>)")
     p.add_argument("--stochastic", action="store_true", help="sample agents' actions instead of their mean")
     p.add_argument("--no-plots", action="store_true")
+    p.add_argument(
+        "--report",
+        metavar="MD",
+        help="also write the report here (links relative to it), e.g. results/report.md for make demo",
+    )
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"))
     return p
 
@@ -127,9 +132,7 @@ class PolicySpec:
             g = paper_gains(wob_kn, policy=self.kind)
         except (ValueError, KeyError) as exc:
             raise CLIError(f"--policy {self.kind}: {exc}") from None
-        cls, gains = (
-            (PIPolicy, {"kp": g["kp"], "ki": g["ki"]}) if self.kind == "pi" else (DynamicWOBPolicy, g)
-        )
+        cls, gains = (PIPolicy, {"kp": g["kp"], "ki": g["ki"]}) if self.kind == "pi" else (DynamicWOBPolicy, g)
         return cls.for_env(env, **gains) if env is not None else cls(**gains)
 
 
@@ -369,22 +372,29 @@ def comparison_notes(summary, specs) -> list[str]:
         for s in summary:
             if s["policy"] != spec.name:
                 continue
-            parts = [
-                f"J {100 * s['J']:.2f} %, mean WOB {s['mean_wob_kn']:.1f} kN, ROP ratio {s['rop_ratio']:.3f}"
-            ]
+            parts = [f"J {100 * s['J']:.2f} %, mean WOB {s['mean_wob_kn']:.1f} kN, ROP ratio {s['rop_ratio']:.3f}"]
             for b in base:
                 r = by.get((b.name, s["wob_kn"], s["rpm"]))
                 if r is None:
                     continue
                 verdict = "better than" if s["J"] < r["J"] else "worse than"
                 parts.append(f"{verdict} `{b.name}` (J {100 * r['J']:.2f} %, ROP ratio {r['rop_ratio']:.3f})")
-            notes.append(
-                f"- **{spec.name}** at {s['wob_kn']:g} kN / {s['rpm']:g} rpm: " + "; ".join(parts) + "."
-            )
+            notes.append(f"- **{spec.name}** at {s['wob_kn']:g} kN / {s['rpm']:g} rpm: " + "; ".join(parts) + ".")
     return notes
 
 
-def write_report(out: Path, summary, specs, wobs, rpms, args, command: str, plots: bool) -> Path:
+def write_report(
+    out: Path, summary, specs, wobs, rpms, args, command: str, plots: bool, path: Path | None = None
+) -> Path:
+    """Markdown report at ``path`` (default ``out/report.md``) linking the CSV and plots in ``out``."""
+    import os
+
+    path = Path(path) if path is not None else out / "report.md"
+    path.parent.mkdir(parents=True, exist_ok=True)
+
+    def link(name: str) -> str:
+        return Path(os.path.relpath(out / name, path.parent)).as_posix()
+
     lines = [
         "# DrillString-v0: policies compared on the paper's scenarios",
         "",
@@ -405,22 +415,19 @@ def write_report(out: Path, summary, specs, wobs, rpms, args, command: str, plot
         dts = sorted({s["control_dt"] for s in summary if s["policy"] == spec.name})
         if spec.kind == "agent":
             lines.append(
-                f"- `{spec.name}`: {spec.describe(wobs[0])}; "
-                f"control tick {', '.join(f'{d:g}' for d in dts)} s"
+                f"- `{spec.name}`: {spec.describe(wobs[0])}; control tick {', '.join(f'{d:g}' for d in dts)} s"
             )
         else:
             gains = "; ".join(f"{w:g} kN: {spec.describe(w)}" for w in wobs)
             what = "PI, Table 3 gains" if spec.kind == "pi" else "PI + dynamic WOB, section 4.3 gains"
-            lines.append(
-                f"- `{spec.name}` ({what}): {gains}; control tick {', '.join(f'{d:g}' for d in dts)} s"
-            )
+            lines.append(f"- `{spec.name}` ({what}): {gains}; control tick {', '.join(f'{d:g}' for d in dts)} s")
     lines += [
         "",
         "## Results",
         "",
         markdown_table(summary),
         "",
-        "Per-episode rows: [results.csv](results.csv). Lower WOB buys smoothness at the cost of drilling "
+        f"Per-episode rows: [results.csv]({link('results.csv')}). Lower WOB buys smoothness at the cost of drilling "
         "speed: compare mean WOB and ROP ratio (mean WOB·ω_b over WOB_ref·ω_ref) alongside J.",
         "",
     ]
@@ -431,12 +438,11 @@ def write_report(out: Path, summary, specs, wobs, rpms, args, command: str, plot
         lines += [
             "## Plots",
             "",
-            "![bit speed vs time](bit_rpm.png)",
+            f"![bit speed vs time]({link('bit_rpm.png')})",
             "",
-            "![J per policy and WOB](J_bar.png)",
+            f"![J per policy and WOB]({link('J_bar.png')})",
             "",
         ]
-    path = out / "report.md"
     path.write_text("\n".join(lines))
     return path
 
@@ -504,6 +510,19 @@ def run(args) -> int:
         shlex.join(["python", "evaluate.py", *sys.argv[1:]]),
         plots,
     )
+    if args.report:
+        extra_report = write_report(
+            out,
+            summary,
+            specs,
+            args.wob_kn,
+            args.rpm,
+            args,
+            shlex.join(["python", "evaluate.py", *sys.argv[1:]]),
+            plots,
+            path=Path(args.report),
+        )
+        print(f"report: {extra_report}")
     print()
     print(table)
     print(

@@ -34,6 +34,7 @@ from agents.runs import (
     make_kwargs,
     normalize_kwargs,
     parse_kv,
+    quiet_load,
     read_config,
     save_checkpoint,
     write_config,
@@ -252,7 +253,7 @@ def train(args) -> int:
         Algo = PIWarmupSAC
     if ckpt is not None:
         try:
-            model = Algo.load(ckpt.model, env=venv, device=args.device, tensorboard_log=str(run.tb))
+            model = quiet_load(Algo, ckpt.model, env=venv, device=args.device, tensorboard_log=str(run.tb))
         except Exception as exc:  # noqa: BLE001
             raise CLIError(f"{ckpt.model}: cannot load checkpoint ({str(exc).splitlines()[0]})") from None
         if ckpt.replay_buffer is not None and hasattr(model, "load_replay_buffer"):

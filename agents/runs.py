@@ -377,6 +377,16 @@ def _resolve_model_files(path: Path) -> tuple[Path, Path | None, Path | None]:
     return model, (vn if vn is not None and vn.is_file() else None), (cfg if cfg.is_file() else None)
 
 
+def quiet_load(cls, *args, **kwargs):
+    """``cls.load`` without SB3's spurious warning that a loaded n-step model ignores ``n_steps`` (the
+    saved replay_buffer_kwargs keep the n-step returns)."""
+    import warnings
+
+    with warnings.catch_warnings():
+        warnings.filterwarnings("ignore", message=r".*n_steps=.*is ignored because a custom")
+        return cls.load(*args, **kwargs)
+
+
 def _algo_class(algo: str):
     from stable_baselines3 import PPO, SAC
 
@@ -400,7 +410,7 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
     except (zipfile.BadZipFile, OSError) as exc:
         raise CLIError(f"{model_path}: not a saved SB3 model ({exc})") from None
     try:
-        model = _algo_class(algo).load(model_path, device=device)
+        model = quiet_load(_algo_class(algo), model_path, device=device)
     except Exception as exc:  # noqa: BLE001 -- any failure to unpickle is "corrupt" for the user
         msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise CLIError(f"{model_path}: cannot load as a {algo.upper()} model ({msg})") from None

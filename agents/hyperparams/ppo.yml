@@ -1,13 +1,13 @@
-# PPO on DrillString-v0 (rl-baselines3-zoo style: one section per env id).
-# A 0.1 s control tick (1000 decisions per 100 s episode) instead of the env's default 0.01 s: the sampled
-# Table 3 PI loses < 0.2 J points at this tick, and credit assignment over a stick-slip period (~5 s) needs
-# 50 decisions rather than 500.
+# PPO on DrillString-v0 (rl-baselines3-zoo style: one section per env id). The same env interface as
+# agents/hyperparams/sac.yml (0.1 s tick, 16 kN m torque range, WOB randomized over 100-160 kN; see the
+# notes there). Not tuned to a result: the shipped agent is SAC; this config is for comparison and for
+# the training-throughput benchmark.
 DrillString-v0:
   n_timesteps: 500000
   policy: MlpPolicy
   n_envs: 8
   normalize: {norm_obs: true, norm_reward: true}
-  env_kwargs: {control_dt: 0.1}
+  env_kwargs: {control_dt: 0.1, torque_max_knm: 16, randomize: {wob_kn: [100, 160]}}
   eval_freq: 20000
   checkpoint_freq: 100000
   hyperparameters:
