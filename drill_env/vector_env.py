@@ -21,8 +21,9 @@ from gymnasium.vector.utils import batch_space
 from . import _envstep as E
 from .env import FAILURE_REASON, INFO_NAMES, EnvConfig, SystemBatch, draw_system
 
-#: Batches at least this large are stepped by numba's threads (prange over chunks).
-PARALLEL_MIN_ENVS = 256
+#: Batches at least this large are stepped by numba's threads (prange over chunks); measured on 2 cores:
+#: serial wins at 64 envs (424k vs 204k env-steps/s), threads win at 128 (557k vs 445k).
+PARALLEL_MIN_ENVS = 128
 _STUCK = INFO_NAMES.index("stuck")
 
 
