@@ -36,6 +36,8 @@ test-fast: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) benchmarks/bench_simulate.py
+	$(PY) benchmarks/bench_env.py
+	$(PY) benchmarks/bench_sweep.py
 
 clean:
 	rm -rf .venv results runs .pytest_cache .ruff_cache

@@ -15,6 +15,7 @@ Invalid values raise :class:`ValueError` naming the field, the value and the all
 from __future__ import annotations
 
 import math
+import numbers
 from dataclasses import dataclass, fields
 
 RPM_TO_RAD_S = 2.0 * math.pi / 60.0
@@ -34,7 +35,7 @@ TABLE2_FRICTION: dict[float, tuple[float, float, float]] = {
 
 
 def _check_finite(name: str, value: float) -> None:
-    if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+    if not isinstance(value, numbers.Real) or isinstance(value, bool) or not math.isfinite(value):
         raise ValueError(f"{name} must be a finite number, got {value!r}")
 
 
@@ -81,7 +82,8 @@ class DrillString:
             check_range(name, getattr(self, name), 0.0, None, lo_open=True)
         check_range("radius_inner", self.radius_inner, 0.0, self.radius_outer, hi_open=True, unit="m")
         check_range("damping_alpha", self.damping_alpha, 0.0, None, unit="s")
-        if not isinstance(self.n_elements, int) or isinstance(self.n_elements, bool) or self.n_elements < 1:
+        n = self.n_elements
+        if not isinstance(n, numbers.Integral) or isinstance(n, bool) or n < 1:
             raise ValueError(f"n_elements = {self.n_elements!r} is out of range; allowed: integer >= 1")
 
     @property
@@ -215,7 +217,7 @@ class Controller:
         check_range("torque_cmd", self.torque_cmd, -1e7, 1e7, unit="N m")
         for name in ("torque_min", "torque_max"):
             v = getattr(self, name)
-            if not isinstance(v, (int, float)) or math.isnan(v):
+            if not isinstance(v, numbers.Real) or math.isnan(v):
                 raise ValueError(f"{name} must be a number or +-inf, got {v!r}")
         if self.torque_min > self.torque_max:
             raise ValueError(f"torque_min = {self.torque_min!r} must not exceed torque_max = {self.torque_max!r}")

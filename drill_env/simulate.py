@@ -30,8 +30,10 @@ from .params import RAD_S_TO_RPM, BitRockLaw, Controller, DrillString, Scenario
 #: Default fixed step of the fast kernel, s, and the default sampling interval of trajectories, s.
 DEFAULT_DT = 0.01
 DEFAULT_SAMPLE_DT = 0.01
-#: Systems per kernel call when only metrics are kept (bounds the memory of recorded samples).
+#: Systems per kernel call when only metrics are kept, at most (bounds the memory of recorded samples) ...
 METRICS_CHUNK = 256
+#: ... and the memory budget of one chunk's recorded samples, bytes (long horizons get smaller chunks).
+METRICS_CHUNK_BYTES = 256 * 2**20
 
 
 @dataclass
@@ -50,7 +52,14 @@ class Trajectories:
         return self.t if key == "t" else self.channels[key]
 
     def metrics(self, tau: float = 0.0, dt_window: float | None = 100.0) -> dict[str, np.ndarray]:
-        return compute(self, self.omega_ref, self.wob_ref, tau=tau, dt_window=dt_window)
+        """Metrics of every run (:func:`drill_env.metrics.compute`); NaN for runs whose status is not 0."""
+        with np.errstate(invalid="ignore"):
+            m = compute(self, self.omega_ref, self.wob_ref, tau=tau, dt_window=dt_window)
+        failed = self.status != 0
+        if failed.any():
+            for v in m.values():
+                v[failed] = np.nan
+        return m
 
 
 @dataclass
@@ -149,7 +158,8 @@ def _run_fast(prob: Problem, lo: int, hi: int, t_end: float, dt: float, sample_d
     ctrl = np.ascontiguousarray(prob.ctrl[lo:hi])
     law = np.ascontiguousarray(prob.law_rows[lo:hi])
     n_steps, rec_every = _steps(t_end, dt, sample_dt)
-    rec = np.empty((nb, n_steps // rec_every + 1, kernel.N_OUT))
+    # NaN-filled: a system that fails stops writing, and its unwritten samples must not look like data
+    rec = np.full((nb, n_steps // rec_every + 1, kernel.N_OUT), np.nan)
     kernel.outputs(sp, state, phase, t, ctrl, law, out=rec[:, 0, :])
     t0 = time.perf_counter()
     kernel.advance(sp, state, phase, t, status, ctrl, law, dt, n_steps, rec[:, 1:, :], rec_every)
@@ -157,7 +167,7 @@ def _run_fast(prob: Problem, lo: int, hi: int, t_end: float, dt: float, sample_d
     return state, status, rec, wall
 
 
-def _pack(prob: Problem, lo: int, hi: int, rec: np.ndarray, status, state, wall) -> Trajectories:
+def _pack(prob: Problem, lo: int, hi: int, rec: np.ndarray, status, state, wall, sample_dt: float) -> Trajectories:
     n = prob.model.n_dof
     ch = {name: rec[:, :, i] for i, name in enumerate(kernel.OUTPUT_NAMES) if name != "t"}
     u, v = state[:, :n], state[:, n : 2 * n]
@@ -169,7 +179,7 @@ def _pack(prob: Problem, lo: int, hi: int, rec: np.ndarray, status, state, wall)
         "E_strain": prob.model.strain_energy(u),
     }
     return Trajectories(
-        t=rec[0, :, kernel.O_TIME].copy(),
+        t=np.arange(rec.shape[1]) * sample_dt,  # the sampling grid, whatever happened to any one system
         channels=ch,
         omega_ref=np.array([s.omega_ref for s in prob.scenarios[lo:hi]]),
         wob_ref=np.array([s.wob_ref for s in prob.scenarios[lo:hi]]),
@@ -201,7 +211,7 @@ def simulate(
     t_end = _horizon(prob, t_end)
     if integrator == "fast":
         state, status, rec, wall = _run_fast(prob, 0, prob.size, t_end, dt, sample_dt)
-        return _pack(prob, 0, prob.size, rec, status, state, wall)
+        return _pack(prob, 0, prob.size, rec, status, state, wall, sample_dt)
     if integrator == "reference":
         return _run_reference(prob, t_end, sample_dt, rtol)
     raise ValueError(f"integrator = {integrator!r} is not allowed; allowed: 'fast', 'reference'")
@@ -227,10 +237,12 @@ def simulate_metrics(
     t_end = _horizon(prob, t_end)
     out = {name: np.empty(prob.size) for name in METRIC_NAMES}
     out["status"] = np.zeros(prob.size, dtype=np.int8)
+    per_run = (round(t_end / sample_dt) + 1) * kernel.N_OUT * 8
+    chunk = max(1, min(chunk, METRICS_CHUNK_BYTES // per_run))
     for lo in range(0, prob.size, chunk):
         hi = min(lo + chunk, prob.size)
         state, status, rec, wall = _run_fast(prob, lo, hi, t_end, dt, sample_dt)
-        m = _pack(prob, lo, hi, rec, status, state, wall).metrics(dt_window=t_end)
+        m = _pack(prob, lo, hi, rec, status, state, wall, sample_dt).metrics(dt_window=t_end)
         for name in METRIC_NAMES:
             out[name][lo:hi] = m[name]
         out["status"][lo:hi] = status
@@ -271,7 +283,7 @@ def _run_reference(prob: Problem, t_end: float, sample_dt: float, rtol: float) -
             rec[b, k] = [o[name] for name in kernel.OUTPUT_NAMES]
         finals[b] = sol.y[:, -1]
     wall = time.perf_counter() - t0
-    return _pack(prob, 0, prob.size, rec, status, finals, wall)
+    return _pack(prob, 0, prob.size, rec, status, finals, wall, sample_dt)
 
 
 # --------------------------------------------------------------------------------------------------

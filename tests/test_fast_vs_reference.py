@@ -129,3 +129,16 @@ def test_friction_law_source_follows_the_paper_rule():
     assert law.uses_fit(110.0, dynamic_wob=False)  # not a Table 2 column: eq. (6)
     with pytest.raises(ValueError, match="table2"):
         BitRockLaw(source="table2").coefficients(110.0)
+
+
+def test_a_failed_run_does_not_corrupt_its_batch():
+    """Absurd gains blow one run up; its metrics are NaN with a status, the others are untouched."""
+    from drill_env.simulate import simulate_metrics
+
+    sc = [Scenario(wob_kn=100.0, t_end=5.0)] * 3
+    co = [Controller(kp=1e6, ki=0.0), Controller(kp=1e5, ki=1e6), Controller(kp=675.0, ki=125.0)]
+    batch = simulate_metrics(sc, co)
+    assert batch["status"][0] != 0 and np.isnan(batch["J"][0])
+    for i in (1, 2):
+        alone = simulate_metrics(sc[i], co[i])
+        assert batch["status"][i] == 0 and batch["J"][i] == pytest.approx(alone["J"][0], rel=1e-12)
