@@ -36,11 +36,40 @@ Array layouts (all float64 unless noted), B systems, n_dof = n_elements + 1:
 
 from __future__ import annotations
 
+import os
+
 import numpy as np
 from numba import njit, prange
 
 from .fe import FEModel
 from .params import EQ6_WOB_RANGE_KN
+
+
+def prefer_workqueue_threads() -> str | None:
+    """Use numba's ``workqueue`` threading layer unless the user chose one (``NUMBA_THREADING_LAYER``).
+
+    With the default OpenMP layer, numba's worker threads spin-wait between parallel regions; on a machine
+    shared with other processes (or with fewer free cores than threads) every tick then waits for
+    descheduled spinners -- measured 7-8 ms per call instead of 0.8 ms at 1024 systems on a loaded 2-core
+    machine. The workqueue layer blocks instead. Only effective before numba's first parallel launch;
+    returns the layer that will be (or is) used, or None if it cannot tell.
+    """
+    import numba
+
+    if os.environ.get("NUMBA_THREADING_LAYER"):
+        return numba.config.THREADING_LAYER
+    try:
+        from numba.np.ufunc import parallel as _par
+
+        if getattr(_par, "_is_initialized", False):
+            return numba.threading_layer()
+    except Exception:  # pragma: no cover - numba internals moved
+        return None
+    numba.config.THREADING_LAYER = "workqueue"
+    return "workqueue"
+
+
+prefer_workqueue_threads()  # for every user of the kernel: env, vector env, simulate, sweeps
 
 # ctrl columns
 C_TORQUE_CMD, C_KP, C_KI, C_OMEGA_REF, C_WOB_CMD, C_KW, C_TORQUE_MIN, C_TORQUE_MAX = range(8)
@@ -109,13 +138,13 @@ class StringPack:
 # compiled pieces
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _eq6(wob_kn):
     w = min(max(wob_kn, _WOB_FIT_LO_KN), _WOB_FIT_HI_KN)
     return 0.0119 + 2.034 / w, 0.1222 - 5.254 / w, 0.1 - 0.007 * (w / 100.0) ** -4.3
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _controls(y, t, c, lw, nd):
     """Table torque (eq. 3), WOB (eq. 4) and the friction parameters at state y."""
     wt = y[nd]
@@ -133,7 +162,7 @@ def _controls(y, t, c, lw, nd):
     return tq, wob, a1, a2, beta
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
     """dy = f(t, y) for the given phase; returns (T_t, T_b). r, g: scratch of length n_dof."""
     nd = k_el.shape[0] + 1
@@ -179,7 +208,7 @@ def _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
     return tq, tb
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _rk4(y0, t0, h, phase, c, lw, k_el, m_off, cp, inv, alpha, out, k1, k2, k3, k4, tmp, r, g):
     ns = y0.shape[0]
     _rhs(y0, t0, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
@@ -196,14 +225,14 @@ def _rk4(y0, t0, h, phase, c, lw, k_el, m_off, cp, inv, alpha, out, k1, k2, k3, 
         out[i] = y0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _string_torque(y, k_el):
     """T = (GJ/L_e)(u_{n-1} - u_n): torque the string applies to the bit (eq. 2)."""
     ne = k_el.shape[0]
     return k_el[ne - 1] * (y[ne - 1] - y[ne])
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _event_g(y, t, phase, pslip, c, lw, k_el):
     """Event function: slipping -> p w_b (zero when the bit stops); stuck -> |T| - a2 WOB (> 0 releases)."""
     nd = k_el.shape[0] + 1
@@ -213,7 +242,7 @@ def _event_g(y, t, phase, pslip, c, lw, k_el):
     return abs(_string_torque(y, k_el)) - a2 * wob
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
     """Direction +-1 in which a bit at rest would break free, or 0 if it stays stuck."""
     nd = k_el.shape[0] + 1
@@ -228,7 +257,7 @@ def _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
     return 0
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _outputs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, out, dy, r, g):
     nd = k_el.shape[0] + 1
     tq, wob, a1, a2, beta = _controls(y, t, c, lw, nd)
@@ -248,7 +277,7 @@ def _outputs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, out, dy, r, g):
     out[O_TWIST] = y[0] - y[nd - 1]
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _advance_one(y, phase, t, n_steps, dt, c, lw, k_el, m_off, cp, inv, alpha, rec, rec_every, work):
     """Advance one system by n_steps fixed steps of dt, handling stick/slip events. Returns (phase, t, ok)."""
     ns = y.shape[0]
@@ -330,7 +359,7 @@ def _advance_one(y, phase, t, n_steps, dt, c, lw, k_el, m_off, cp, inv, alpha, r
     return phase, t, True
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _advance_range(lo, hi, state, phase, t, status, ctrl, law, k_el, m_off, cp, inv, alpha, dt, n_steps,
                    rec, rec_every):
     ns = state.shape[1]
@@ -346,14 +375,14 @@ def _advance_range(lo, hi, state, phase, t, status, ctrl, law, k_el, m_off, cp, 
             status[b] = STATUS_NONFINITE
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _advance_serial(state, phase, t, status, ctrl, law, k_el, m_off, cp, inv, alpha, dt, n_steps, rec,
                     rec_every):
     _advance_range(0, state.shape[0], state, phase, t, status, ctrl, law, k_el, m_off, cp, inv, alpha, dt,
                    n_steps, rec, rec_every)
 
 
-@njit(cache=True, parallel=True)
+@njit(cache=True, parallel=True, error_model="numpy")
 def _advance_parallel(state, phase, t, status, ctrl, law, k_el, m_off, cp, inv, alpha, dt, n_steps, rec,
                       rec_every, n_chunks):
     nb = state.shape[0]
@@ -364,7 +393,7 @@ def _advance_parallel(state, phase, t, status, ctrl, law, k_el, m_off, cp, inv, 
                        n_steps, rec, rec_every)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _outputs_batch(state, phase, t, ctrl, law, k_el, m_off, cp, inv, alpha, out):
     ns = state.shape[1]
     nd = k_el.shape[0] + 1

@@ -8,7 +8,6 @@ bit for bit, what ``SyncVectorEnv`` of N ``gymnasium.make("DrillString-v0")`` gi
 
 from __future__ import annotations
 
-import os
 from collections.abc import Mapping
 from typing import Any
 
@@ -25,30 +24,6 @@ from .env import FAILURE_REASON, INFO_NAMES, EnvConfig, SystemBatch, draw_system
 #: serial wins at 64 envs (424k vs 204k env-steps/s), threads win at 128 (557k vs 445k).
 PARALLEL_MIN_ENVS = 128
 _STUCK = INFO_NAMES.index("stuck")
-
-
-def prefer_workqueue_threads() -> str | None:
-    """Use numba's ``workqueue`` threading layer unless the user chose one (``NUMBA_THREADING_LAYER``).
-
-    With the default OpenMP layer, numba's worker threads spin-wait between parallel regions; on a machine
-    shared with other processes (or with fewer free cores than threads) every tick then waits for
-    descheduled spinners -- measured 7-8 ms per call instead of 0.8 ms at 1024 systems on a loaded 2-core
-    machine. The workqueue layer blocks instead. Only effective before numba's first parallel launch;
-    returns the layer that will be (or is) used, or None if it cannot tell.
-    """
-    import numba
-
-    if os.environ.get("NUMBA_THREADING_LAYER"):
-        return numba.config.THREADING_LAYER
-    try:
-        from numba.np.ufunc import parallel as _par
-
-        if getattr(_par, "_is_initialized", False):
-            return numba.threading_layer()
-    except Exception:  # pragma: no cover - numba internals moved
-        return None
-    numba.config.THREADING_LAYER = "workqueue"
-    return "workqueue"
 
 
 class DrillStringVectorEnv(VectorEnv):
@@ -95,8 +70,6 @@ class DrillStringVectorEnv(VectorEnv):
         self.max_episode_steps = n_trunc
         self.render_mode = render_mode
         self.parallel = bool(n >= PARALLEL_MIN_ENVS if parallel is None else parallel)
-        if self.parallel:
-            prefer_workqueue_threads()
         self._batch = SystemBatch(cfg, n, n_trunc, parallel=self.parallel)
         lo, hi = self._batch.obs_low, self._batch.obs_high
         self.single_observation_space = spaces.Box(lo, hi, dtype=np.float32)
