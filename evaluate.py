@@ -31,7 +31,9 @@ import numpy as np
 
 from agents.runs import CLIError, LoadedAgent, check_spaces, load_agent, make_env, parse_kv
 
-BASELINES = ("pi", "dynwob")
+BASELINES = ("pi", "dynwob", "fig6")
+#: The paper's Figure 6 PI (K_p = 200 N m s, K_i = 100 N m; J = 81.5 % at 120 kN), the same at every WOB.
+FIG6_GAINS = {"kp": 200.0, "ki": 100.0, "kw": 0.0}
 DEFAULT_WOB_KN = (100.0, 120.0, 140.0, 160.0)
 #: Domain randomization used by ``--randomize`` without values (passed as the env's ``randomize`` kwarg).
 DEFAULT_RANDOMIZE: dict[str, float] = {"a1": 0.1, "a2": 0.1, "beta": 0.1}
@@ -65,7 +67,8 @@ def build_parser() -> argparse.ArgumentParser:
         nargs="+",
         required=True,
         metavar="POLICY",
-        help="pi, dynwob, or a run folder / pretrained folder / model .zip (any mix)",
+        help="pi (Table 3 gains), dynwob (section 4.3), fig6 (Figure 6 PI: Kp 200, Ki 100), or a run folder, "
+        "pretrained folder or model .zip (any mix)",
     )
     p.add_argument("--wob-kn", nargs="+", type=float, default=list(DEFAULT_WOB_KN), help="WOB_ref values, kN")
     p.add_argument("--rpm", nargs="+", type=float, default=[100.0], help="omega_ref values, rpm")
@@ -116,7 +119,7 @@ class PolicySpec:
             return f"{a.algo.upper()} agent `{a.path}`, env kwargs {a.env_kwargs or '{}'}"
         from baselines import paper_gains
 
-        g = paper_gains(wob_kn, policy=self.kind)
+        g = FIG6_GAINS if self.kind == "fig6" else paper_gains(wob_kn, policy=self.kind)
         s = f"K_p = {g['kp']:g} N·m·s, K_i = {g['ki']:g} N·m"
         if self.kind == "dynwob":
             s += f", K_w = {g['kw']:g} kN·s/rad"
@@ -129,10 +132,13 @@ class PolicySpec:
         from baselines import DynamicWOBPolicy, PIPolicy, paper_gains
 
         try:
-            g = paper_gains(wob_kn, policy=self.kind)
+            g = FIG6_GAINS if self.kind == "fig6" else paper_gains(wob_kn, policy=self.kind)
         except (ValueError, KeyError) as exc:
             raise CLIError(f"--policy {self.kind}: {exc}") from None
-        cls, gains = (PIPolicy, {"kp": g["kp"], "ki": g["ki"]}) if self.kind == "pi" else (DynamicWOBPolicy, g)
+        if self.kind == "dynwob":
+            cls, gains = DynamicWOBPolicy, g
+        else:
+            cls, gains = PIPolicy, {"kp": g["kp"], "ki": g["ki"]}
         return cls.for_env(env, **gains) if env is not None else cls(**gains)
 
 
@@ -372,7 +378,11 @@ def comparison_notes(summary, specs) -> list[str]:
         for s in summary:
             if s["policy"] != spec.name:
                 continue
-            parts = [f"J {100 * s['J']:.2f} %, mean WOB {s['mean_wob_kn']:.1f} kN, ROP ratio {s['rop_ratio']:.3f}"]
+            dwob = 100.0 * (s["mean_wob_kn"] / s["wob_kn"] - 1.0)
+            parts = [
+                f"J {100 * s['J']:.2f} %, mean WOB {s['mean_wob_kn']:.1f} kN ({dwob:+.1f} % of WOB_ref), "
+                f"ROP ratio {s['rop_ratio']:.3f}"
+            ]
             for b in base:
                 r = by.get((b.name, s["wob_kn"], s["rpm"]))
                 if r is None:
@@ -419,7 +429,11 @@ def write_report(
             )
         else:
             gains = "; ".join(f"{w:g} kN: {spec.describe(w)}" for w in wobs)
-            what = "PI, Table 3 gains" if spec.kind == "pi" else "PI + dynamic WOB, section 4.3 gains"
+            what = {
+                "pi": "PI, Table 3 gains",
+                "dynwob": "PI + dynamic WOB, section 4.3 gains",
+                "fig6": "PI, Figure 6 gains",
+            }[spec.kind]
             lines.append(f"- `{spec.name}` ({what}): {gains}; control tick {', '.join(f'{d:g}' for d in dts)} s")
     lines += [
         "",

@@ -139,9 +139,17 @@ def resolve_config(args) -> dict[str, Any]:
         "algo": args.algo,
         "env_id": args.env,
         "seed": args.seed,
-        "hyperparams_file": str(hp_path),
+        "hyperparams_file": _display_path(hp_path),
         **cfg,
     }
+
+
+def _display_path(p: Path) -> str:
+    """``p`` relative to the working directory when it is inside it (configs stay machine-independent)."""
+    try:
+        return str(p.resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(p)
 
 
 def _algo_class(algo: str):

@@ -106,7 +106,12 @@ def time_learn(algo: str, steps: int, control_dt: float) -> dict[str, float]:
 
 
 def _grad_steps(model) -> int:
-    return int(getattr(model, "_n_updates", 0))
+    """Minibatch gradient steps taken (SB3's PPO counts epochs in ``_n_updates``)."""
+    n = int(getattr(model, "_n_updates", 0))
+    if hasattr(model, "n_epochs"):
+        per_epoch = -(-model.n_steps * model.n_envs // model.batch_size)
+        return n * per_epoch
+    return n
 
 
 def main(argv=None) -> None:

@@ -27,18 +27,18 @@ def read_rows(path: Path) -> list[dict[str, str]]:
 def test_baselines_match_continuous_simulation_and_outputs(tmp_path):
     """pi / dynwob through evaluate.py give the continuous-PI J of drill_env.simulate (100 s, 120 kN)."""
     out = tmp_path / "ev"
-    assert evaluate.main(["--policy", "pi", "dynwob", "--wob-kn", "120", "--out", str(out)]) == 0
+    assert evaluate.main(["--policy", "pi", "dynwob", "fig6", "--wob-kn", "120", "--out", str(out)]) == 0
     rows = read_rows(out / "results.csv")
     assert list(rows[0])[: 4 + len(METRIC_NAMES)] == ["policy", "wob_kn", "rpm", "episode", *METRIC_NAMES]
     by = {r["policy"]: r for r in rows}
-    for pol, kp, ki, kw in (("pi", 675, 175, 0.0), ("dynwob", 675, 175, 1.4)):
+    for pol, kp, ki, kw in (("pi", 675, 175, 0.0), ("dynwob", 675, 175, 1.4), ("fig6", 200, 100, 0.0)):
         ref = simulate(Scenario(wob_kn=120), Controller(kp=kp, ki=ki, kw_kns=kw)).metrics()
         assert float(by[pol]["J"]) == pytest.approx(float(ref["J"][0]), abs=0.003), pol
         assert float(by[pol]["mean_wob_kn"]) == pytest.approx(float(ref["mean_wob_kn"][0]), abs=0.5)
     # a constant-WOB PI holds the WOB; the dynamic WOB moves it
     assert float(by["pi"]["mean_wob_kn"]) == pytest.approx(120.0, abs=1e-6)
     table = (out / "table.md").read_text()
-    assert table.count("\n") == 4 and "| pi | 120 | 100 |" in table
+    assert table.count("\n") == 5 and "| pi | 120 | 100 |" in table
     report = (out / "report.md").read_text()
     for link in ("results.csv", "bit_rpm.png", "J_bar.png"):
         assert f"({link})" in report and (out / link).is_file()
@@ -162,3 +162,16 @@ def test_cli_bad_policy_no_traceback(tmp_path):
     )
     assert p.returncode == 2
     assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
+
+
+def test_shipped_sac_beats_half_the_figure6_pi(tmp_path):
+    """The shipped agent (agents/pretrained/sac) at 120 kN / 100 rpm: J at most half the Figure 6 PI's."""
+    shipped = ROOT / "agents" / "pretrained" / "sac"
+    if not (shipped / "model.zip").is_file():
+        pytest.skip("no shipped model")
+    out = tmp_path / "ev"
+    assert evaluate.main(["--policy", "fig6", str(shipped), "--wob-kn", "120", "--no-plots", "--out", str(out)]) == 0
+    by = {r["policy"]: r for r in read_rows(out / "results.csv")}
+    assert float(by["fig6"]["J"]) > 0.75
+    assert float(by["sac"]["J"]) <= 0.5 * float(by["fig6"]["J"])
+    assert float(by["sac"]["control_dt"]) == pytest.approx(0.1)  # its training tick, from its config.yml
