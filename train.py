@@ -238,18 +238,13 @@ def train(args) -> int:
     algo = cfg["algo"]
     if algo not in ALGOS:
         raise CLIError(f"algo = {algo!r} is not allowed; allowed: {', '.join(ALGOS)}")
-    hp = _policy_kwargs(cfg.get("hyperparameters") or {})
+    resolved = copy.deepcopy(cfg)  # what config.yml records (SB3 edits policy_kwargs in place)
+    hp = _policy_kwargs(copy.deepcopy(cfg.get("hyperparameters") or {}))
 
     venv = make_training_env(cfg, ckpt.vecnormalize if ckpt else None)
     eval_kwargs = {k: v for k, v in cfg["env_kwargs"].items() if k != "randomize"}
     eval_env = make_env({**eval_kwargs, **PAPER_SCENARIO, **(cfg.get("eval_env_kwargs") or {})}, cfg["env_id"])
 
-    run.root.mkdir(parents=True, exist_ok=True)
-    run.checkpoints.mkdir(exist_ok=True)
-    if not resumed:
-        write_config(run.config, cfg)
-    with open(run.command, "a") as fh:
-        fh.write(command_line() + "\n")
 
     Algo = _algo_class(algo)
     warmup = cfg.get("warmup")
@@ -278,7 +273,7 @@ def train(args) -> int:
                 verbose=args.verbose,
                 **hp,
             )
-        except TypeError as exc:
+        except (TypeError, ValueError, AssertionError) as exc:
             raise CLIError(f"hyperparameters for {algo}: {exc}") from None
     if warmup:
         from agents.warmup import PIWarmup
@@ -286,6 +281,13 @@ def train(args) -> int:
         if not isinstance(warmup, dict) or set(warmup) - {"kp", "ki", "noise"}:
             raise CLIError(f"warmup = {warmup!r}: expected a mapping with keys kp, ki (ranges) and noise")
         model.warmup = PIWarmup(cfg["n_envs"], cfg["env_kwargs"], seed=cfg["seed"], **warmup)
+    # the run folder is written only once everything above has been validated
+    run.root.mkdir(parents=True, exist_ok=True)
+    run.checkpoints.mkdir(exist_ok=True)
+    if not resumed:
+        write_config(run.config, resolved)
+    with open(run.command, "a") as fh:
+        fh.write(command_line() + "\n")
     if args.device == "cuda" and str(model.device) == "cpu":
         print("[train] warning: CUDA not available, training on the CPU", file=sys.stderr)
 

@@ -76,6 +76,9 @@ class PIWarmupSAC(SAC):
 
     warmup: PIWarmup | None = None
 
+    def _excluded_save_params(self) -> list[str]:
+        return [*super()._excluded_save_params(), "warmup"]
+
     def _sample_action(self, learning_starts: int, action_noise=None, n_envs: int = 1):
         if self.warmup is not None and self.num_timesteps < learning_starts:
             raw = self._last_original_obs if self._vec_normalize_env is not None else self._last_obs

@@ -132,6 +132,7 @@ def test_bad_input_one_line(extra, needle, tmp_path, capsys):
     args = ["--algo", "sac", "--run-dir", str(tmp_path / "r"), "--timesteps", "10", "--no-progress", *extra]
     assert train.main(args) == 2
     assert needle in _one_error_line(capsys.readouterr().err)
+    assert not (tmp_path / "r").exists()  # no half-made run folder
 
 
 def test_resume_needs_a_checkpoint(tmp_path, capsys):
