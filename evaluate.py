@@ -36,7 +36,7 @@ BASELINES = ("pi", "dynwob", "fig6")
 FIG6_GAINS = {"kp": 200.0, "ki": 100.0, "kw": 0.0}
 DEFAULT_WOB_KN = (100.0, 120.0, 140.0, 160.0)
 #: Domain randomization used by ``--randomize`` without values (passed as the env's ``randomize`` kwarg).
-DEFAULT_RANDOMIZE: dict[str, float] = {"a1": 0.1, "a2": 0.1, "beta": 0.1}
+DEFAULT_RANDOMIZE: dict[str, Any] = {"friction_scale": 0.1}
 
 DRAWN_COLUMNS = ("drawn_wob_kn", "drawn_rpm", "drawn_initial_rpm", "scale_a1", "scale_a2", "scale_beta")
 TABLE_COLUMNS = (  # (metric, header, format)

@@ -116,7 +116,7 @@ def _grad_steps(model) -> int:
 
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    p.add_argument("--steps", type=int, default=3000, help="env steps per learn() run")
+    p.add_argument("--steps", type=int, default=8000, help="env steps per learn() run")
     p.add_argument("--control-dt", type=float, default=0.1)
     args = p.parse_args(argv)
     bare = bare_env_rate(args.control_dt, 5000)
@@ -127,7 +127,7 @@ def main(argv=None) -> None:
         print(
             f"{algo.upper()} learn() {r['steps']} env-steps in {w:.1f} s with {r['n_envs']} env(s): "
             f"{r['rate']:,.0f} env-steps/s; {r['grad_steps']} gradient steps "
-            f"({r['grad_steps'] / w:,.0f}/s)"
+            f"({r['grad_steps'] / w:,.0f}/s); the bare env is {bare / r['rate']:,.0f}x faster"
         )
         print(
             f"    env step {r['env']:.2f} s ({100 * r['env'] / w:.0f} %), "

@@ -61,7 +61,6 @@ def test_same_scenarios_and_seeds_for_every_policy(tmp_path):
                 "--episodes",
                 "3",
                 "--randomize",
-                "friction_scale=0.2",
                 "--no-plots",
                 "--out",
                 str(out),
@@ -76,7 +75,7 @@ def test_same_scenarios_and_seeds_for_every_policy(tmp_path):
     dyn = [tuple(r[c] for c in cols) for r in rows if r["policy"] == "dynwob"]
     assert pi == dyn
     assert len(set(pi)) == 3
-    assert all(0.8 <= float(r["scale_a1"]) <= 1.2 for r in rows)
+    assert all(0.9 <= float(r[c]) <= 1.1 for r in rows for c in cols[:3])  # the default friction_scale 0.1
 
 
 def test_baseline_without_paper_gains_is_one_error_line(tmp_path, capsys):
