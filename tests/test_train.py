@@ -14,7 +14,7 @@ import pytest
 import yaml
 
 import train
-from agents.runs import CLIError, latest_checkpoint, load_agent, parse_kv
+from agents.runs import CLIError, latest_checkpoint, load_agent, parse_kv, quiet_load
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -169,7 +169,7 @@ def test_sigint_leaves_loadable_checkpoint_and_resume_continues(tmp_path):
     assert "Traceback" not in err
     ck = latest_checkpoint(run / "checkpoints")
     assert ck is not None and ck.replay_buffer is not None and ck.vecnormalize is not None
-    model = SAC.load(ck.model, device="cpu")
+    model = quiet_load(SAC, ck.model, device="cpu")
     model.load_replay_buffer(ck.replay_buffer)
     assert model.replay_buffer.size() > 0
     assert model.num_timesteps == ck.steps
@@ -180,6 +180,6 @@ def test_sigint_leaves_loadable_checkpoint_and_resume_continues(tmp_path):
     tb_before = sorted(p.name for p in (run / "tb").iterdir())
     assert train.main(["--resume", str(run), "--timesteps", str(ck.steps + 60), "--no-progress"]) == 0
     assert sorted(p.name for p in (run / "tb").iterdir()) == tb_before
-    final = SAC.load(run / "model.zip", device="cpu")
+    final = quiet_load(SAC, run / "model.zip", device="cpu")
     assert final.num_timesteps >= ck.steps + 60
     assert len((run / "command.txt").read_text().splitlines()) == 2
