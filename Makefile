@@ -8,7 +8,7 @@ TORCH   := torch==2.13.0
 .PHONY: help venv demo test test-fast lint bench clean
 
 help:
-	@echo "make demo       set up .venv, then reproduce the paper's cases (results/)"
+	@echo "make demo       set up .venv, reproduce the paper's cases, compare the shipped SAC agent (results/)"
 	@echo "make test       set up .venv, then lint and run the full test suite"
 	@echo "make test-fast  tests without the slow reference-integrator checks"
 	@echo "make bench      speed benchmarks (fast kernel vs reference, env throughput, sweeps)"
@@ -23,7 +23,9 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m drill_env.demo
+	$(PY) -m drill_env.demo --out results
+	$(PY) evaluate.py --policy fig6 pi dynwob agents/pretrained/sac --out results/eval_demo --report results/report.md
+	@echo "main job done: results/paper_cases.md, results/figure6.png, results/report.md"
 
 lint: $(STAMP)
 	.venv/bin/ruff check .
