@@ -9,6 +9,7 @@ DrillString-v0:
   normalize: {norm_obs: true, norm_reward: true}
   env_kwargs: {control_dt: 0.1, torque_max_knm: 16, randomize: {wob_kn: [100, 160]}}
   eval_freq: 20000
+  eval_wob_kn: [100, 120, 140, 160]
   checkpoint_freq: 100000
   hyperparameters:
     n_steps: 512
