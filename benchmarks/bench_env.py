@@ -79,9 +79,8 @@ def main(argv=None) -> dict:
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     import numba
 
-    from drill_env.vector_env import PARALLEL_MIN_ENVS, prefer_workqueue_threads
+    from drill_env.vector_env import PARALLEL_MIN_ENVS  # importing the kernel selects the workqueue layer
 
-    prefer_workqueue_threads()
     _Single("DrillString-v0", 10).block(200)  # compile / load the numba cache
     _vector(1024, 3)
     print(f"cpus: {os.cpu_count()}, numba threads: {numba.get_num_threads()}, "
