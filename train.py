@@ -287,7 +287,7 @@ def train(args) -> int:
     if not resumed:
         write_config(run.config, resolved)
     with open(run.command, "a") as fh:
-        fh.write(command_line() + "\n")
+        fh.write((getattr(args, "command", None) or command_line()) + "\n")
     if args.device == "cuda" and str(model.device) == "cpu":
         print("[train] warning: CUDA not available, training on the CPU", file=sys.stderr)
 
@@ -364,6 +364,7 @@ def train(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.command = command_line("train.py", None if argv is None else list(argv))
     try:
         return train(args)
     except CLIError as exc:

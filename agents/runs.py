@@ -152,9 +152,12 @@ def _plain(x):
     return x
 
 
-def command_line() -> str:
-    """The exact command of this process, as a shell line."""
-    return shlex.join(["python", *sys.argv])
+def command_line(script: str | None = None, argv: list[str] | None = None) -> str:
+    """The exact command as a shell line: ``python SCRIPT ARGV...`` when called through ``main(argv)``
+    (e.g. from a test), else this process's own command line."""
+    if argv is None:
+        return shlex.join(["python", *sys.argv])
+    return shlex.join(["python", script or sys.argv[0], *argv])
 
 
 # --------------------------------------------------------------------------------------------------

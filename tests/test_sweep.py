@@ -267,7 +267,10 @@ def test_real_sigint_writes_partial_results(tmp_path):
     n = 101 * 101  # 10,201 simulations of 100 s: far more than can finish before the signal lands
     cmd = [sys.executable, "-m", "baselines.sweep", "--wob-kn", "120", "--kp", "100:1000:101", "--ki", "0:500:101",
            "--chunk", "16", "--out", str(out), "--no-plots"]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE)
+    # a shell that starts jobs in the background (as a CI runner may) ignores SIGINT, and children inherit
+    # that; give the sweep the default disposition so that Python installs its Ctrl-C handler
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
     seen = bytearray()
     started = threading.Event()
     pattern = re.compile(rb"(\d+)/" + str(n).encode())

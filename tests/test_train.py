@@ -154,6 +154,7 @@ def test_sigint_leaves_loadable_checkpoint_and_resume_continues(tmp_path):
         stderr=subprocess.PIPE,
         text=True,
         env=env,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),  # not inherited as ignored from CI
     )
     try:
         deadline = time.time() + 60
