@@ -183,6 +183,7 @@ def _tick_range(lo, hi, F, I8, K, G, obs):
     n_sub = int(G[G_N_SUB])
     dt = G[G_DT]
     alpha = G[G_ALPHA]
+    k_el, m_off, cp, inv = K[0, :ne], K[1, :ne], K[2], K[3]  # views made once, not per system
     for b in range(lo, hi):
         if I8[b, B_ACTIVE] == 0:
             continue
@@ -200,8 +201,8 @@ def _tick_range(lo, hi, F, I8, K, G, obs):
         y = F[b, F_STATE:]
         p[P_PREV_OMEGA_T] = y[nd]
         if I8[b, B_STATUS] == STATUS_OK:
-            ph, tb, ok = _advance_one(y, I8[b, B_PHASE], F[b, F_T], n_sub, dt, c, lw, K[0, :ne], K[1, :ne],
-                                      K[2], K[3], alpha, rec, 0, work)
+            ph, tb, ok = _advance_one(y, I8[b, B_PHASE], F[b, F_T], n_sub, dt, c, lw, k_el, m_off, cp, inv, alpha,
+                                      rec, 0, work)
             I8[b, B_PHASE] = ph
             F[b, F_T] = tb
             if not ok:

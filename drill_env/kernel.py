@@ -107,6 +107,7 @@ STATUS_OK, STATUS_NONFINITE = 0, 1
 _WOB_FIT_LO_KN, _WOB_FIT_HI_KN = EQ6_WOB_RANGE_KN
 _MAX_EVENTS_PER_STEP = 8
 _ROOT_ITERS = 40
+_ROOT_TOL_S = 1e-9  #: event-time bracket width at which the root search stops, s
 
 
 class StringPack:
@@ -330,7 +331,7 @@ def _advance_one(y, phase, t, n_steps, dt, c, lw, k_el, m_off, cp, inv, alpha, r
                     if side == 1:
                         fb *= 0.5
                     side = 1
-                if b - a < 1e-9 or fh == 0.0:
+                if b - a < _ROOT_TOL_S or fh == 0.0:
                     break
             # land just past the event: integrate to b (the side where the event has happened)
             _rk4(y, t, b, phase, c, lw, k_el, m_off, cp, inv, alpha, ylo, k1, k2, k3, k4, tmp, r, g)
