@@ -29,7 +29,16 @@ from typing import Any
 
 import numpy as np
 
-from agents.runs import CLIError, LoadedAgent, check_spaces, load_agent, make_env, parse_kv
+from agents.runs import (
+    CLIError,
+    LoadedAgent,
+    OneLineErrorParser,
+    check_spaces,
+    command_line,
+    load_agent,
+    make_env,
+    parse_kv,
+)
 
 BASELINES = ("pi", "dynwob", "fig6")
 #: The paper's Figure 6 PI (K_p = 200 N m s, K_i = 100 N m; J = 81.5 % at 120 kN), the same at every WOB.
@@ -50,14 +59,9 @@ TABLE_COLUMNS = (  # (metric, header, format)
 )
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
-        sys.exit(2)
-
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineErrorParser(
         prog="evaluate.py",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,
@@ -512,30 +516,11 @@ def run(args) -> int:
     if plots:
         plot_bit_rpm(out / "bit_rpm.png", curves, specs, args.wob_kn, args.rpm)
         plot_j_bars(out / "J_bar.png", summary, specs, args.wob_kn, args.rpm)
-    import shlex
-
-    report = write_report(
-        out,
-        summary,
-        specs,
-        args.wob_kn,
-        args.rpm,
-        args,
-        shlex.join(["python", "evaluate.py", *sys.argv[1:]]),
-        plots,
-    )
+    command = getattr(args, "command", None) or command_line()
+    report = write_report(out, summary, specs, args.wob_kn, args.rpm, args, command, plots)
     if args.report:
-        extra_report = write_report(
-            out,
-            summary,
-            specs,
-            args.wob_kn,
-            args.rpm,
-            args,
-            shlex.join(["python", "evaluate.py", *sys.argv[1:]]),
-            plots,
-            path=Path(args.report),
-        )
+        extra_report = write_report(out, summary, specs, args.wob_kn, args.rpm, args, command, plots,
+                                    path=Path(args.report))
         print(f"report: {extra_report}")
     print()
     print(table)
@@ -548,6 +533,7 @@ def run(args) -> int:
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    args.command = command_line("evaluate.py", None if argv is None else list(argv))
     try:
         return run(args)
     except CLIError as exc:

@@ -25,6 +25,7 @@ from agents.runs import (
     ALGOS,
     ENV_ID,
     CLIError,
+    OneLineErrorParser,
     RunPaths,
     command_line,
     default_hyperparams_path,
@@ -44,14 +45,9 @@ from agents.runs import (
 PAPER_SCENARIO = {"wob_kn": 120.0, "rpm": 100.0, "initial_rpm": 70.0, "t_end": 100.0}
 
 
-class _Parser(argparse.ArgumentParser):
-    def error(self, message: str):  # one line, no usage block
-        print(f"{self.prog}: error: {message}", file=sys.stderr)
-        sys.exit(2)
-
 
 def build_parser() -> argparse.ArgumentParser:
-    p = _Parser(
+    p = OneLineErrorParser(
         prog="train.py",
         description=__doc__.split("\n\n")[0],
         formatter_class=argparse.ArgumentDefaultsHelpFormatter,

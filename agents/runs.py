@@ -17,6 +17,7 @@ and ``config.yml``.
 
 from __future__ import annotations
 
+import argparse
 import inspect
 import re
 import shlex
@@ -150,6 +151,14 @@ def _plain(x):
     if isinstance(x, np.generic):
         return x.item()
     return x
+
+
+class OneLineErrorParser(argparse.ArgumentParser):
+    """argparse that reports a bad flag as one ``prog: error: ...`` line (no usage block) and exits 2."""
+
+    def error(self, message: str):
+        print(f"{self.prog}: error: {message}", file=sys.stderr)
+        sys.exit(2)
 
 
 def command_line(script: str | None = None, argv: list[str] | None = None) -> str:
