@@ -516,7 +516,7 @@ def run(args) -> int:
     if plots:
         plot_bit_rpm(out / "bit_rpm.png", curves, specs, args.wob_kn, args.rpm)
         plot_j_bars(out / "J_bar.png", summary, specs, args.wob_kn, args.rpm)
-    command = getattr(args, "command", None) or command_line()
+    command = args.command
     report = write_report(out, summary, specs, args.wob_kn, args.rpm, args, command, plots)
     if args.report:
         extra_report = write_report(out, summary, specs, args.wob_kn, args.rpm, args, command, plots,

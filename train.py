@@ -283,7 +283,7 @@ def train(args) -> int:
     if not resumed:
         write_config(run.config, resolved)
     with open(run.command, "a") as fh:
-        fh.write((getattr(args, "command", None) or command_line()) + "\n")
+        fh.write(args.command + "\n")
     if args.device == "cuda" and str(model.device) == "cpu":
         print("[train] warning: CUDA not available, training on the CPU", file=sys.stderr)
 

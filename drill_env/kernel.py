@@ -42,7 +42,7 @@ import numpy as np
 from numba import njit, prange
 
 from .fe import FEModel
-from .params import EQ6_WOB_RANGE_KN
+from .params import EQ6_WOB_RANGE_KN, friction_eq6
 
 
 def prefer_workqueue_threads() -> str | None:
@@ -131,18 +131,19 @@ class StringPack:
         self.inv = inv
         self.alpha = float(model.damping_alpha)
         self.delta = float(stick_threshold)
-        self.m_diag = d
-        self.model = model
 
 
 # --------------------------------------------------------------------------------------------------
 # compiled pieces
 
 
+_friction_eq6 = njit(cache=True, inline="always", error_model="numpy")(friction_eq6)  # the one eq. (6)
+
+
 @njit(cache=True, inline="always", error_model="numpy")
 def _eq6(wob_kn):
-    w = min(max(wob_kn, _WOB_FIT_LO_KN), _WOB_FIT_HI_KN)
-    return 0.0119 + 2.034 / w, 0.1222 - 5.254 / w, 0.1 - 0.007 * (w / 100.0) ** -4.3
+    """Eq. (6) at the WOB clamped to its fitted range."""
+    return _friction_eq6(min(max(wob_kn, _WOB_FIT_LO_KN), _WOB_FIT_HI_KN))
 
 
 @njit(cache=True, error_model="numpy")
