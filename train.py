@@ -62,7 +62,14 @@ from agents.config import (
     read_config,
     write_config,
 )
-from agents.envs import VEC_ENV_KINDS, make_eval_env, make_eval_vector_env, make_training_env, resolve_vec_env
+from agents.envs import (
+    VEC_ENV_KINDS,
+    history_lags,
+    make_eval_env,
+    make_eval_vector_env,
+    make_training_env,
+    resolve_vec_env,
+)
 from agents.loading import quiet_load
 from agents.rundir import (
     Checkpoint,
@@ -73,6 +80,7 @@ from agents.rundir import (
     save_checkpoint,
     save_model,
     stamp,
+    write_timing,
 )
 from drill_env import ENV_ID
 from drill_env.cli import (
@@ -191,6 +199,10 @@ def resolve_config(args) -> dict[str, Any]:
             raise CLIError(f"{key} = {v!r} is out of range; allowed: {allowed}")
     cfg["vec_env"] = resolve_vec_env(cfg.get("vec_env"), args.env)
     check_eval_wobs(cfg.get("eval_wob_kn"))
+    try:
+        history_lags(cfg)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
     return {
         "algo": args.algo,
         "env_id": args.env,
@@ -492,6 +504,7 @@ def build_callbacks(cfg: dict[str, Any], run: RunPaths, eval_env, eval_vec):
                 verbose=1,
                 wob_kn=cfg.get("eval_wob_kn"),
                 vector_env=eval_vec,
+                history_lags=history_lags(cfg),
             )
         )
     return CallbackList([*cbs, stop]), stop
@@ -571,6 +584,7 @@ def learn_and_save(model, cfg: dict[str, Any], run: RunPaths, callbacks, stop, r
     finally:
         stop.uninstall()
     wall = time.perf_counter() - t0
+    write_timing(run, cfg["algo"], int(cfg.get("seed") or 0), wall, int(model.num_timesteps) - start, add=True)
     if stop.stop_requested:
         c = save_checkpoint(model, run.checkpoints)
         why = stop.signal_name or "SIGINT"

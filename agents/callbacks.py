@@ -18,14 +18,20 @@ from drill_env.metrics import METRIC_NAMES
 
 
 class _PolicyOnRaw:
-    """predict() on raw observations of a model trained behind VecNormalize."""
+    """predict() on raw observations of a model trained behind VecNormalize (and an observation history,
+    :mod:`agents.obs_history`, when ``lags``)."""
 
-    def __init__(self, model):
+    def __init__(self, model, lags: tuple[int, ...] = ()):
+        from agents.obs_history import PredictHistory
+
         self.model = model
+        self.history = PredictHistory(lags) if lags else None
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
         vn = self.model.get_vec_normalize_env()
         x = np.asarray(obs, dtype=np.float32)
+        if self.history is not None:
+            x = self.history(x, episode_start)
         if vn is not None:
             x = vn.normalize_obs(x)
         return self.model.predict(x, state=state, episode_start=episode_start, deterministic=deterministic)
@@ -59,8 +65,10 @@ class PaperEvalCallback(BaseCallback):
         verbose: int = 0,
         wob_kn: list[float] | None = None,
         vector_env=None,
+        history_lags: tuple[int, ...] = (),
     ):
         super().__init__(verbose)
+        self.history_lags = tuple(history_lags)
         self.wob_kn = [float(w) for w in (wob_kn or [])]
         self.paper_wob_kn = float(eval_env.unwrapped.scenario.wob_kn)
         self.select_key = "J_mean" if self.wob_kn else "J"
@@ -127,7 +135,7 @@ class PaperEvalCallback(BaseCallback):
                 )
 
     def _episodes(self, wob_kn: float) -> list[dict[str, np.ndarray]]:
-        policy = _PolicyOnRaw(self.model)
+        policy = _PolicyOnRaw(self.model, self.history_lags)
         seeds = [self.seed + ep for ep in range(self.n_episodes)]
         options = {"wob_kn": wob_kn}
         if self.vector_env is not None:

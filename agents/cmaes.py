@@ -26,7 +26,10 @@ J is eq. (5) as ``evaluate.py`` reports it (the trapezoidal mean of |w_b - w_ref
 samples t_0..t_N, :mod:`drill_env.metrics`), computed from the env's ``reward_deviation`` terms (the
 rectangle-rule mean of the reward, -J_rect, plus the end correction (e_0 - e_N) / (2N)), so env reward
 penalties never enter it. Penalties (``penalties`` in the config, default 0): ``torque_rate`` and
-``wob_rate`` times the mean |change of the action| per tick of that channel.
+``wob_rate`` times the mean |change of the action| per tick of that channel; ``rop_shortfall`` times
+max(0, ``rop_floor`` - ROP ratio), the ROP ratio mean(WOB w_b) / (WOB_ref w_ref) of the episode (rectangle
+rule over the ticks; :func:`drill_env.metrics.rop_ratio` is its trapezoidal twin) -- so a policy cannot buy J
+by drilling with less WOB (the issue 10 rule "ROP ratio >= the baseline's").
 
 **Run folder** (the SB3 agents' layout, :mod:`agents.rundir`): ``config.yml``, ``command.txt`` (one line
 per start / resume), ``tb/`` (TensorBoard: ``train/fitness_best``, ``train/fitness_mean``, ``train/J_best``,
@@ -72,8 +75,9 @@ from agents.direct_policy import (
     act,
     initial_params,
     new_history,
+    policy_file,
 )
-from agents.rundir import RunPaths, command_line
+from agents.rundir import RunPaths, command_line, write_timing
 from drill_env import ENV_ID
 from drill_env.cli import EXIT_INTERRUPTED, CLIError, OneLineErrorParser, StopFlag, guarded_main
 
@@ -93,7 +97,7 @@ DEFAULTS: dict[str, Any] = {
     "policy": {},
     "train_scenarios": {"wob_kn": [100.0, 120.0, 140.0, 160.0], "rpm": [80.0, 100.0, 120.0]},
     "env_kwargs": {},
-    "penalties": {"torque_rate": 0.0, "wob_rate": 0.0},
+    "penalties": {"torque_rate": 0.0, "wob_rate": 0.0, "rop_shortfall": 0.0, "rop_floor": 0.0},
     "eval_mean": True,
     "resample_seeds": False,
     "checkpoint_every": 1,
@@ -102,7 +106,7 @@ DEFAULTS: dict[str, Any] = {
     "plateau_tol": 1e-4,
     "cma_options": {},
 }
-PENALTY_KEYS = ("torque_rate", "wob_rate")
+PENALTY_KEYS = ("torque_rate", "wob_rate", "rop_shortfall", "rop_floor")
 
 
 class Interrupted(Exception):
@@ -158,8 +162,9 @@ def validate(cfg: dict[str, Any]) -> None:
     s = cfg["sigma0"]
     if isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s) and s > 0):
         raise CLIError(f"sigma0 = {s!r} is out of range; allowed: number > 0")
-    if cfg["init"] not in INITS:
-        raise CLIError(f"init = {cfg['init']!r} is not allowed; allowed: {', '.join(INITS)}")
+    if cfg["init"] not in INITS and policy_file(cfg["init"]) is None:
+        raise CLIError(f"init = {cfg['init']!r} is not allowed; allowed: {', '.join(INITS)}, or a direct policy "
+                       "(policy .json, cmaes run folder or shipped folder) of the same policy config")
     pen = cfg["penalties"] or {}
     if not isinstance(pen, dict) or set(pen) - set(PENALTY_KEYS):
         raise CLIError(f"penalties = {pen!r}: allowed keys {', '.join(PENALTY_KEYS)}")
@@ -265,6 +270,7 @@ class EvalResult:
     penalty: np.ndarray
     env_steps: int
     wall_s: float
+    rop: np.ndarray | None = None  #: ROP ratio per candidate and scenario (rectangle rule)
 
     @property
     def fitness(self) -> np.ndarray:
@@ -272,8 +278,9 @@ class EvalResult:
 
     @staticmethod
     def concat(parts: list[EvalResult]) -> EvalResult:
+        rop = None if any(p.rop is None for p in parts) else np.concatenate([p.rop for p in parts])
         return EvalResult(np.concatenate([p.J for p in parts]), np.concatenate([p.penalty for p in parts]),
-                          sum(p.env_steps for p in parts), max((p.wall_s for p in parts), default=0.0))
+                          sum(p.env_steps for p in parts), max((p.wall_s for p in parts), default=0.0), rop)
 
 
 def j_index(sum_e, e0, e_last, n_ticks: int):
@@ -325,12 +332,15 @@ class BatchEvaluator:
         rows = np.repeat(params, s_n, axis=0)
         seed_rows = [int(seeds[s]) for s in scen]
         e0 = np.zeros(n)
+        ref_power = np.zeros(n)  # WOB_ref w_ref of each row
         obs = None
         for s, (wob, rpm) in enumerate(self.spec.scenarios):
             mask = scen == s
             obs, info = env.reset(seed=seed_rows, options={"wob_kn": wob, "rpm": rpm, "reset_mask": mask})
-            w_ref = env.unwrapped.omega_ref if hasattr(env, "unwrapped") else env.omega_ref
+            uenv = env.unwrapped if hasattr(env, "unwrapped") else env
+            w_ref = uenv.omega_ref
             e0[mask] = np.abs(info["omega_bit"][mask] - w_ref[mask]) / w_ref[mask]
+            ref_power[mask] = (uenv.wob_ref * w_ref)[mask]
         cfg = self.policy
         u = env.unwrapped if hasattr(env, "unwrapped") else env
         n_ticks = int(u.max_episode_steps)
@@ -342,6 +352,7 @@ class BatchEvaluator:
         w_tq, w_wob = float(pen.get("torque_rate", 0.0)), float(pen.get("wob_rate", 0.0))
         rate = np.zeros((n, 2)) if (w_tq or w_wob) else None
         prev = None
+        sum_power = np.zeros(n)  # sum over ticks of WOB w_b
         steps = 0
         for k in range(n_ticks):
             if stop is not None and k % 100 == 0 and stop():
@@ -356,6 +367,7 @@ class BatchEvaluator:
             e = -info["reward_deviation"]
             sum_e = np.where(live, sum_e + e, sum_e)
             e_last = np.where(live, e, e_last)
+            sum_power = np.where(live, sum_power + info["wob"] * info["omega_bit"], sum_power)
             live &= ~(term | trunc)
             if not live.any():
                 break
@@ -363,7 +375,11 @@ class BatchEvaluator:
         penalty = np.zeros((c, s_n))
         if rate is not None:
             penalty = ((w_tq * rate[:, 0] + w_wob * rate[:, 1]) / n_ticks).reshape(c, s_n)
-        return EvalResult(J, penalty, steps, time.perf_counter() - t0)
+        rop = (sum_power / n_ticks / ref_power).reshape(c, s_n)
+        w_rop = float(pen.get("rop_shortfall", 0.0))
+        if w_rop:
+            penalty = penalty + w_rop * np.maximum(0.0, float(pen.get("rop_floor", 0.0)) - rop)
+        return EvalResult(J, penalty, steps, time.perf_counter() - t0, rop)
 
 
 def episode_j(env, policy, seed: int | None = None, options: dict | None = None) -> float:
@@ -561,10 +577,29 @@ def save_checkpoint(run: RunPaths, snapshot: bytes, generation: int, keep: int) 
     return path
 
 
+def start_params(pcfg: PolicyConfig, init: str, seed: int) -> np.ndarray:
+    """Generation 0's mean: :func:`agents.direct_policy.initial_params` for zero / pi / dynwob, else the
+    parameters of the direct policy at path ``init`` (a warm start from an earlier search), whose policy
+    config must equal the run's."""
+    if init in INITS:
+        return initial_params(pcfg, init, seed=seed)
+    f = policy_file(init)
+    if f is None:
+        raise CLIError(f"init = {init!r}: no direct policy there")
+    try:
+        pol = DirectPolicy.load(f)
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+    if pol.config.to_dict() != pcfg.to_dict():
+        raise CLIError(f"init = {init!r}: its policy config differs from the run's (policy: in the YAML); "
+                       "a warm start needs the same features, schedule and class")
+    return np.asarray(pol.params, dtype=np.float64).copy()
+
+
 def new_state(cfg: dict[str, Any], pcfg: PolicyConfig) -> TrainState:
     import cma
 
-    x0 = initial_params(pcfg, cfg["init"], seed=cfg["seed"])
+    x0 = start_params(pcfg, cfg["init"], seed=cfg["seed"])
     # no log files, no console output, no termination by tolerances (the trainer's own criteria govern)
     opts = {"randn": SeededRandn(int(cfg["seed"])), "seed": math.nan, "verbose": -9, "verb_log": 0, "verb_disp": 0,
             "maxiter": math.inf,
@@ -661,6 +696,8 @@ class Trainer:
         for w in wobs:
             sel = [i for i, (ww, _) in enumerate(self.scenarios) if ww == w]
             row[f"J_best_{w:g}kN"] = float(res.J[ib, sel].mean())
+            if res.rop is not None:
+                row[f"rop_best_{w:g}kN"] = float(res.rop[ib, sel].mean())
             if res.J.shape[0] > pop:
                 row[f"J_mean_policy_{w:g}kN"] = float(res.J[pop, sel].mean())
         row["wall_s"] = self.state.wall_s
@@ -768,6 +805,8 @@ class Trainer:
                 if st.generation % int(cfg["checkpoint_every"]) == 0 or last:
                     save_checkpoint(self.run_paths, snapshot, st.generation, int(cfg["keep_checkpoints"]))
                     self._save_mean()
+                    write_timing(self.run_paths, ALGO, int(cfg["seed"]), st.wall_s, st.env_steps,
+                                 generations=st.generation)
                 mp = f", mean policy {100 * row['J_mean_policy']:.2f} %" if "J_mean_policy" in row else ""
                 self.log(f"[cmaes] gen {st.generation}/{total}: best {100 * row['fitness_best']:.2f} %, "
                          f"pop mean {100 * row['fitness_mean']:.2f} %{mp}, best so far "
@@ -824,8 +863,10 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--hyperparams", metavar="YAML", help="YAML file (default: agents/hyperparams/cmaes.yml)")
     p.add_argument("--seed", type=int, default=0, help="seed of CMA-ES's sampler and of the env resets")
     p.add_argument("--generations", type=int, metavar="N", help="total generations (default: the YAML's)")
-    p.add_argument("--init", choices=INITS, help="starting policy: zero (from scratch), pi (paper Table 3 PI, "
-                   "warm start), dynwob (paper section 4.3, warm start); default: the YAML's")
+    p.add_argument("--init", metavar="{zero,pi,dynwob,PATH}",
+                   help="starting policy: zero (from scratch), pi (paper Table 3 PI, warm start), dynwob (paper "
+                   "section 4.3, warm start) or PATH of a direct policy with the same policy config (warm start "
+                   "from an earlier search); default: the YAML's")
     p.add_argument("--checkpoint-every", type=int, metavar="K", help="generations between checkpoints")
     p.add_argument("--max-minutes", type=float, metavar="M", help="stop (with a checkpoint) after M minutes")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="where a generation is evaluated")

@@ -34,6 +34,7 @@ CONFIG_KEYS = (
     "checkpoint_freq",
     "vec_env",
     "warmup",
+    "obs_history",
     "hyperparameters",
 )
 

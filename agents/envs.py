@@ -133,6 +133,11 @@ def make_training_env(
             vec_env_cls=SubprocVecEnv if kind == "subproc" else None,
             monitor_kwargs={"override_existing": not append_monitor},
         )
+    lags = history_lags(cfg)
+    if lags:  # inside VecNormalize: its statistics and SB3's replay buffer see the augmented observation
+        from agents.obs_history import make_vec_obs_history
+
+        venv = make_vec_obs_history(venv, lags)
     gamma = cfg["hyperparameters"].get("gamma", 0.99)
     nkw = normalize_kwargs(cfg.get("normalize"), gamma)
     if nkw is not None:
@@ -151,6 +156,15 @@ def make_training_env(
                 venv.close()
                 raise CLIError(f"normalize = {cfg.get('normalize')!r}: {exc}") from None
     return venv
+
+
+def history_lags(cfg: dict[str, Any]) -> tuple[int, ...]:
+    """The observation-history lags in ticks of a run config (:mod:`agents.obs_history`; empty: none)."""
+    from agents.obs_history import lag_ticks
+    from drill_env.env_config import EnvConfig
+
+    dt = float((cfg.get("env_kwargs") or {}).get("control_dt", EnvConfig.control_dt))
+    return lag_ticks(cfg.get("obs_history"), dt)
 
 
 def _first_line(exc: BaseException) -> str:

@@ -31,6 +31,13 @@ class LoadedAgent:
     #: where the training settings came from: "model" (the zip carries them), "config.yml" (beside it) or
     #: "" (a bare model: tick, action scaling and normalization unknown)
     settings_from: str = ""
+    #: observation-history lags in ticks (:mod:`agents.obs_history`; empty: the plain observation)
+    history_lags: tuple = ()
+
+    def __post_init__(self):
+        from agents.obs_history import PredictHistory
+
+        self._history = PredictHistory(self.history_lags) if self.history_lags else None
 
     @property
     def bare(self) -> bool:
@@ -44,7 +51,10 @@ class LoadedAgent:
         return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
 
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        action, _ = self.model.predict(self.normalize(np.asarray(obs, dtype=np.float32)), deterministic=deterministic)
+        x = np.asarray(obs, dtype=np.float32)
+        if self._history is not None:
+            x = self._history(x, episode_start)
+        action, _ = self.model.predict(self.normalize(x), deterministic=deterministic)
         return action, state
 
 
@@ -199,6 +209,12 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
     elif cfg.get("normalize") and meta is None:
         raise CLIError(f"{model_path}: trained with VecNormalize but its statistics file is missing")
     label = name or (path.name.removesuffix(".zip") if path.is_file() else path.name)
+    from agents.envs import history_lags
+
+    try:
+        lags = history_lags(cfg)
+    except ValueError as exc:
+        raise CLIError(f"{cfg_path or model_path}: {exc}") from None
     return LoadedAgent(
         label,
         model,
@@ -209,6 +225,7 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
         algo,
         model_path,
         settings_from,
+        lags,
     )
 
 
@@ -241,10 +258,16 @@ def sniff_algo(model_path: Path) -> str:
 
 
 def check_spaces(agent: LoadedAgent, env) -> None:
-    """CLIError unless the model's observation and action spaces are those of ``env``."""
+    """CLIError unless the model's observation and action spaces are those of ``env`` (the observation with
+    the agent's observation history, :mod:`agents.obs_history`, when it has one)."""
+    env_obs = env.observation_space
+    if agent.history_lags:
+        from agents.obs_history import augmented_space
+
+        env_obs = augmented_space(env_obs, agent.history_lags)
     for what, ms, es in (
         ("action", agent.model.action_space, env.action_space),
-        ("observation", agent.model.observation_space, env.observation_space),
+        ("observation", agent.model.observation_space, env_obs),
     ):
         same = type(ms) is type(es) and getattr(ms, "shape", None) == getattr(es, "shape", None)
         if same and hasattr(ms, "low"):

@@ -88,6 +88,29 @@ class RunPaths:
     def tb(self) -> Path:
         return self.root / "tb"
 
+    @property
+    def timing(self) -> Path:
+        return self.root / "timing.json"
+
+
+def write_timing(run: RunPaths, algo: str, seed: int, wall_s: float, env_steps: int, add: bool = False,
+                 **extra) -> None:
+    """``timing.json``: the run's training wall time (s) and env steps, what the scoreboard reports; with
+    ``add`` the numbers are added to those already in the file (a resumed SB3 run)."""
+    import json
+
+    if add and run.timing.is_file():
+        try:
+            old = json.loads(run.timing.read_text())
+            wall_s += float(old.get("wall_s", 0.0))
+            env_steps += int(old.get("env_steps", 0))
+        except (OSError, ValueError, TypeError):
+            pass
+    data = {"algo": algo, "seed": int(seed), "wall_s": float(wall_s), "env_steps": int(env_steps), **extra}
+    tmp = run.timing.with_suffix(".json.tmp")
+    tmp.write_text(json.dumps(data, indent=1) + "\n")
+    tmp.replace(run.timing)
+
 
 @dataclass(frozen=True)
 class Checkpoint:

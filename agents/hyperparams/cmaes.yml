@@ -20,7 +20,7 @@
 #   sigma; at 0.01 they score 25.6-31 %. In 100 dimensions the full covariance learns at ~2 mu_eff / N^2 =
 #   0.1 % a generation, the diagonal ~N / 3 times faster: within a few hundred generations only it adapts.
 DrillString-v0:
-  generations: 300
+  generations: 600
   sigma0: 0.01
   cma_options: {CMA_diagonal: true}
   init: dynwob
@@ -37,7 +37,10 @@ DrillString-v0:
     schedule_rpm: linear
   train_scenarios: {wob_kn: [100, 120, 140, 160], rpm: [80, 100, 120]}
   env_kwargs: {t_end: 100}
-  penalties: {torque_rate: 0.0, wob_rate: 0.0}
+  # ROP rule of issue 10 (a policy must not buy J by drilling with less WOB): fitness += 3 x max(0, 0.975 - ROP
+  # ratio) per scenario; 0.975 is above the best classical baseline's ROP ratio at every paper WOB (dynwob-tuned
+  # 0.942-0.972). Without it the search (agents/pretrained/cmaes_v0) settled at -19 % WOB, ROP 0.78.
+  penalties: {torque_rate: 0.0, wob_rate: 0.0, rop_shortfall: 3.0, rop_floor: 0.975}
   checkpoint_every: 1
   keep_checkpoints: 3
 
@@ -58,3 +61,4 @@ DrillStringRig-v0:
     schedule_rpm: linear
   train_scenarios: {wob_kn: [100, 120, 140, 160], rpm: [60, 90, 120]}
   env_kwargs: {t_end: 100}
+  penalties: {rop_shortfall: 3.0, rop_floor: 0.975}
