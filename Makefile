@@ -5,7 +5,7 @@ STAMP   := .venv/.installed-stamp
 # The CPU wheel of torch; pinning it first means the `rl` extra never pulls a multi-GB CUDA build.
 TORCH   := torch==2.13.0
 
-.PHONY: help venv demo test test-fast lint bench mutants clean
+.PHONY: help venv demo test test-fast lint bench mutants scoreboard clean
 
 help:
 	@echo "make demo       set up .venv, reproduce the paper's cases, compare the shipped SAC agent (results/)"
@@ -13,6 +13,7 @@ help:
 	@echo "make test-fast  tests without the slow reference-integrator checks"
 	@echo "make bench      speed benchmarks (fast kernel vs reference, env throughput, sweeps)"
 	@echo "make mutants    planted-bug mutation testing of the physics, metrics and baselines (minutes)"
+	@echo "make scoreboard every shipped agent against every baseline: results/scoreboard/scoreboard.md (~10 min)"
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
@@ -44,6 +45,9 @@ bench: $(STAMP)
 
 mutants: $(STAMP)
 	$(PY) tools/mutants.py --json results/mutants.json
+
+scoreboard: $(STAMP)
+	$(PY) -m agents.scoreboard --out results/scoreboard
 
 clean:
 	rm -rf .venv results runs .pytest_cache .ruff_cache

@@ -262,6 +262,12 @@ class _SigtermAsInterrupt:
 
 
 def main(argv: list[str] | None = None) -> int:
+    given = sys.argv[1:] if argv is None else list(argv)
+    if "--scoreboard" in given:  # the scoreboard (agents.scoreboard): every agent against every baseline
+        from agents.scoreboard import main as scoreboard_main
+
+        given.remove("--scoreboard")
+        return scoreboard_main(given, prog=f"{PROG} --scoreboard")
     args = build_parser().parse_args(argv)
     args.command = command_line(PROG, None if argv is None else list(argv))
     return guarded_main(PROG, run, args, interrupted="interrupted; nothing written")

@@ -1,0 +1,5 @@
+import sys
+
+from agents.scoreboard.cli import main
+
+sys.exit(main())
