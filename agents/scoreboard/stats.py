@@ -43,7 +43,8 @@ def _aggregate(name: str):
 
 def interval(scores, aggregate: str = "iqm", reps: int = DEFAULT_REPS, seed: int = 0) -> Estimate:
     """``aggregate`` of a (runs, tasks) score matrix (a 1-d array is one task) and its 95 % stratified
-    bootstrap interval: ``rliable.library.get_interval_estimates`` with ``random_state`` seeded by ``seed``."""
+    bootstrap interval: ``rliable.library.get_interval_estimates``, reproducible for a given ``seed`` (NumPy's
+    global generator, which rliable's resampling uses, is seeded for the call and restored afterwards)."""
     from rliable import library as rly
 
     x = np.asarray(scores, dtype=float)
@@ -52,12 +53,19 @@ def interval(scores, aggregate: str = "iqm", reps: int = DEFAULT_REPS, seed: int
     if x.ndim != 2 or x.size == 0:
         raise ValueError(f"a score matrix (runs, tasks) is needed, got shape {np.shape(scores)}")
     func = _aggregate(aggregate)
-    with warnings.catch_warnings():  # arch's notice that rliable still passes a RandomState
-        warnings.filterwarnings("ignore", message=r"random_state is deprecated", category=FutureWarning)
-        point, ci = rly.get_interval_estimates(
-            {"x": x}, lambda s: np.array([func(s)]), method=METHOD, reps=int(reps),
-            confidence_interval_size=CONFIDENCE, random_state=np.random.RandomState(seed),
-        )
+    # rliable 1.2.0's StratifiedBootstrap.update_indices draws with NumPy's *global* generator
+    # (np.random.choice), whatever random_state says: seed it for a reproducible interval, then restore it
+    saved = np.random.get_state()
+    np.random.seed(seed)
+    try:
+        with warnings.catch_warnings():  # arch's notice that rliable still passes a RandomState
+            warnings.filterwarnings("ignore", message=r"random_state is deprecated", category=FutureWarning)
+            point, ci = rly.get_interval_estimates(
+                {"x": x}, lambda s: np.array([func(s)]), method=METHOD, reps=int(reps),
+                confidence_interval_size=CONFIDENCE, random_state=np.random.RandomState(seed),
+            )
+    finally:
+        np.random.set_state(saved)
     return Estimate(float(point["x"][0]), float(ci["x"][0][0]), float(ci["x"][1][0]))
 
 

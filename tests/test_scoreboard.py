@@ -1,0 +1,203 @@
+"""The scoreboard (python -m agents.scoreboard, evaluate.py --scoreboard): end to end on a quick run, its
+numbers against agents.evaluation's and rliable's, the labels of the agents and the one-line errors."""
+
+from __future__ import annotations
+
+import csv
+import json
+import shutil
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from agents import scoreboard
+from agents.scoreboard.discover import agent_info, seed_runs
+from agents.scoreboard.runs import rig_randomize
+from agents.scoreboard.stats import interval
+from tests.conftest import one_line
+
+ROOT = Path(__file__).resolve().parents[1]
+CMAES = ROOT / "agents" / "pretrained" / "cmaes_v0"
+QUICK_T_END = 10.0
+
+
+@pytest.fixture(scope="module")
+def quick_board(tmp_path_factory):
+    """One quick scoreboard (pi + the shipped CMA-ES agent, 3 rig episodes per WOB, 10 s) with a seed-runs
+    folder of two CMA-ES "runs" (a run folder's best_policy.json and a shipped folder's policy.json, one
+    with timing.json) and one unusable run."""
+    tmp = tmp_path_factory.mktemp("scoreboard")
+    runs = tmp / "runs"
+    (runs / "cmaes_seed0").mkdir(parents=True)
+    shutil.copy(CMAES / "policy.json", runs / "cmaes_seed0" / "best_policy.json")
+    shutil.copy(CMAES / "config.yml", runs / "cmaes_seed0" / "config.yml")
+    (runs / "cmaes_seed0" / "timing.json").write_text(
+        json.dumps({"algo": "cmaes", "seed": 0, "wall_s": 321.5, "env_steps": 4800}))
+    (runs / "cmaes_seed1").mkdir()
+    shutil.copy(CMAES / "policy.json", runs / "cmaes_seed1" / "policy.json")
+    (runs / "sac_seed0").mkdir()  # no model yet: listed as not evaluated, not an error
+    (runs / "notes").mkdir()  # not <algo>_seed<k>: ignored
+    out = tmp / "out"
+    argv = ["--quick", "--baselines", "pi", "--agents", str(CMAES), "--seed-runs", str(runs), "--out", str(out),
+            "--no-progress", "--bootstrap-reps", "200"]
+    assert scoreboard.main(argv) == 0
+    return out, json.loads((out / "scoreboard.json").read_text())
+
+
+def test_end_to_end_outputs(quick_board):
+    out, board = quick_board
+    for name in ("scoreboard.md", "scoreboard.json", "scoreboard.csv", "J_v0.png", "J_rig.png", "bit_rpm_v0.png",
+                 "bit_rpm_rig.png"):
+        assert (out / name).stat().st_size > 0, name
+    md = (out / "scoreboard.md").read_text()
+    assert "python -m agents.scoreboard --quick --baselines pi" in md
+    assert "eq. (6)" in md and "seeds 0..2" in md
+    assert "`cmaes_v0` (warm-started)" in md and "`cmaes_v0` (warm-started, trained on v0)" in md
+    assert "![J per WOB on DrillString-v0](J_v0.png)" in md
+    assert scoreboard.agent_table(board) in md  # the README's table is the report's
+    assert "`sac_seed0` not evaluated" in md and "n/a" in md
+    s = board["settings"]
+    assert s["t_end"] == QUICK_T_END and s["rig_episodes"] == 3 and s["law"] == "eq6"
+    assert [p["name"] for p in board["policies"]] == ["pi", "cmaes_v0"]
+    agent = board["policies"][1]
+    assert agent["warm_started"] and agent["trained_on"] == "DrillString-v0"
+    # every WOB has the one baseline as the best classical one, ratio 1 for it
+    for r in board["v0"]["rows"]:
+        assert r["best_baseline"] == "pi"
+        assert r["J_ratio"] == pytest.approx(r["J"] / next(
+            b["J"] for b in board["v0"]["best_baseline"] if b["wob_kn"] == r["wob_kn"]), rel=1e-12)
+    with open(out / "scoreboard.csv") as fh:
+        rows = list(csv.DictReader(fh))
+    assert {r["section"] for r in rows} == {"v0", "rig_nominal", "rig_randomized", "seed_runs"}
+    assert sum(r["section"] == "rig_randomized" for r in rows) == 2 * 4 * 3
+
+
+def test_seed_spread(quick_board):
+    _, board = quick_board
+    seeds = board["seeds"]
+    assert [u["folder"] for u in seeds["unusable"]] == ["sac_seed0"]
+    (algo,) = seeds["algos"]
+    assert algo["algo"] == "cmaes" and algo["n_seeds"] == 2
+    assert [r["seed"] for r in algo["runs"]] == [0, 1]
+    assert algo["runs"][0]["wall_s"] == 321.5 and algo["runs"][0]["env_steps"] == 4800
+    assert algo["runs"][1]["wall_s"] is None
+    # both seeds hold the shipped policy: the same J as the agent in (a), and a zero spread
+    v0 = {(r["policy"], r["wob_kn"]): r["J"] for r in board["v0"]["rows"]}
+    for run in algo["runs"]:
+        assert run["J"] == [v0[("cmaes_v0", w)] for w in board["wobs"]]
+    for p, w in zip(algo["per_wob"], board["wobs"], strict=True):
+        assert p["iqm"]["value"] == pytest.approx(v0[("cmaes_v0", w)], abs=1e-15)
+        assert p["std"] == 0.0
+
+
+def test_j_equals_agents_evaluation(quick_board):
+    """The J of the scoreboard is agents.evaluation's for the same policy and scenario (v0, rig nominal, rig
+    randomized episodes with the same seeds), to 1e-12."""
+    from agents.evaluation import EvalPlan, evaluate, resolve_policies
+
+    out, board = quick_board
+    specs = resolve_policies(["pi", str(CMAES)], "cpu")
+    quiet = dict(log=lambda *a: None)
+    rows, _ = evaluate(specs, EvalPlan(wobs=[120.0], rpms=[100.0], t_end=QUICK_T_END), **quiet)
+    v0 = {(r["policy"], r["wob_kn"]): r["J"] for r in board["v0"]["rows"]}
+    for r in rows:
+        assert abs(v0[(r["policy"], 120.0)] - r["J"]) <= 1e-12
+    rows, _ = evaluate(specs, EvalPlan(wobs=[160.0], rpms=[100.0], t_end=QUICK_T_END, env_id="DrillStringRig-v0",
+                                       randomize=None), **quiet)
+    nominal = {(r["policy"], r["wob_kn"]): r["J"] for r in board["rig"]["nominal"]["rows"]}
+    for r in rows:
+        assert abs(nominal[(r["policy"], 160.0)] - r["J"]) <= 1e-12
+    plan = EvalPlan(wobs=[140.0], rpms=[100.0], t_end=QUICK_T_END, env_id="DrillStringRig-v0",
+                    randomize=rig_randomize(), episodes=3)
+    rows, _ = evaluate(specs, plan, **quiet)
+    with open(out / "scoreboard.csv") as fh:
+        csv_rows = [r for r in csv.DictReader(fh) if r["section"] == "rig_randomized" and float(r["wob_kn"]) == 140]
+    got = {(r["policy"], int(r["seed"])): float(r["J"]) for r in csv_rows}
+    for r in rows:
+        assert abs(got[(r["policy"], r["seed"])] - r["J"]) <= 1e-12
+    # the pooled mean over WOBs and episodes is the mean of the CSV's episodes
+    rnd = {e["policy"]: e for e in board["rig"]["randomized"]["policies"]}
+    with open(out / "scoreboard.csv") as fh:
+        pi = [float(r["J"]) for r in csv.DictReader(fh) if r["section"] == "rig_randomized" and r["policy"] == "pi"]
+    assert rnd["pi"]["mean"]["value"] == pytest.approx(np.mean(pi), rel=1e-12)
+
+
+@pytest.mark.filterwarnings("ignore:random_state is deprecated:FutureWarning")
+def test_intervals_are_rliables():
+    """IQM and mean with their 95 % stratified bootstrap intervals are rliable's for a hand-made matrix."""
+    import scipy.stats
+    from rliable import library as rly
+    from rliable import metrics
+
+    scores = np.array([[0.05, 0.09, 0.14, 0.30], [0.04, 0.10, 0.12, 0.26], [0.06, 0.08, 0.17, 0.35]])
+    before = np.random.get_state()
+    for name, func in (("iqm", metrics.aggregate_iqm), ("mean", metrics.aggregate_mean)):
+        est = interval(scores, name, reps=500, seed=7)
+        assert (np.random.get_state()[1] == before[1]).all()  # the global generator is left as it was
+        assert interval(scores, name, reps=500, seed=7) == est  # reproducible
+        np.random.seed(7)  # rliable 1.2.0 resamples with the global generator, not random_state
+        point, ci = rly.get_interval_estimates({"a": scores}, lambda x, f=func: np.array([f(x)]), reps=500,
+                                               random_state=np.random.RandomState(7))
+        np.random.set_state(before)
+        assert est.value == point["a"][0]
+        assert (est.lo, est.hi) == (ci["a"][0][0], ci["a"][1][0])
+        assert est.lo <= est.value <= est.hi
+    assert interval(scores, "iqm", reps=50).value == pytest.approx(scipy.stats.trim_mean(scores, 0.25, axis=None))
+    assert interval(scores, "mean", reps=50).value == pytest.approx(scores.mean())
+
+
+def test_labels_and_seed_folders(tmp_path):
+    rig = tmp_path / "ppo_rig"
+    rig.mkdir()
+    assert agent_info(rig).trained_on == "DrillStringRig-v0" and not agent_info(rig).warm_started
+    cfg = tmp_path / "a"
+    cfg.mkdir()
+    (cfg / "config.yml").write_text("env_id: DrillStringRig-v0\nwarm_started: false\n")
+    (cfg / "README.md").write_text("# An agent, warm-started\n")
+    assert agent_info(cfg).trained_on == "DrillStringRig-v0" and not agent_info(cfg).warm_started  # config wins
+    readme = tmp_path / "b"
+    readme.mkdir()
+    (readme / "README.md").write_text("# SAC for DrillString-v0\n\nIt is **warm-started** from the PI.\n")
+    assert agent_info(readme).warm_started and agent_info(readme).trained_on == "DrillString-v0"
+    (readme / "README.md").write_text("# SAC, not warm-started\n\n**Warm-up** with random PIs.\n")
+    assert not agent_info(readme).warm_started
+    assert agent_info(CMAES).warm_started
+    assert seed_runs(tmp_path / "none") == ([], f"no training-seed runs: {tmp_path / 'none'} does not exist")
+    runs, msg = seed_runs(tmp_path)
+    assert runs == [] and "holds no <algo>_seed<k> folder" in msg
+
+
+@pytest.mark.parametrize(
+    ("argv", "expected"),
+    [
+        (["--baselines", "pi", "foo"], "--baselines foo: unknown baseline; allowed: pi, dynwob, fig6, pi-tuned"),
+        (["--rig-episodes", "0"], "--rig-episodes = 0 is out of range; allowed: integer >= 1"),
+        (["--bootstrap-reps", "0"], "--bootstrap-reps = 0 is out of range; allowed: integer >= 1"),
+        (["--agents", "no/such/agent"], "--agents: no such model file or run folder 'no/such/agent'"),
+    ],
+)
+def test_bad_input_is_one_line(argv, expected, tmp_path, capsys):
+    out = tmp_path / "out"
+    assert scoreboard.main([*argv, "--out", str(out), "--no-progress"]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert line.startswith("python -m agents.scoreboard: error: ") and expected in line
+    assert not out.exists()
+
+
+@pytest.mark.parametrize("kind", ["file", "parent_is_file", "unwritable"])
+def test_bad_out_is_one_line(kind, bad_out, capsys):
+    assert scoreboard.main(["--baselines", "pi", "--agents", "--out", str(bad_out(kind)), "--no-progress"]) == 2
+    line = one_line(capsys.readouterr().err)
+    assert f"--out {bad_out(kind)}" in line
+
+
+def test_evaluate_py_dispatch(tmp_path, capsys):
+    import evaluate
+
+    assert evaluate.main(["--scoreboard", "--rig-episodes", "0", "--out", str(tmp_path / "o")]) == 2
+    assert one_line(capsys.readouterr().err).startswith("evaluate.py --scoreboard: error: --rig-episodes = 0")
+    with pytest.raises(SystemExit) as exc:
+        evaluate.main(["--scoreboard", "--help"])
+    assert exc.value.code == 0
+    assert "usage: evaluate.py --scoreboard" in capsys.readouterr().out
