@@ -131,15 +131,15 @@ def test_intervals_are_rliables():
     from rliable import metrics
 
     scores = np.array([[0.05, 0.09, 0.14, 0.30], [0.04, 0.10, 0.12, 0.26], [0.06, 0.08, 0.17, 0.35]])
-    before = np.random.get_state()
+    before = np.random.get_state()  # noqa: NPY002
     for name, func in (("iqm", metrics.aggregate_iqm), ("mean", metrics.aggregate_mean)):
         est = interval(scores, name, reps=500, seed=7)
-        assert (np.random.get_state()[1] == before[1]).all()  # the global generator is left as it was
+        assert (np.random.get_state()[1] == before[1]).all()  # noqa: NPY002 -- the global generator is left as it was
         assert interval(scores, name, reps=500, seed=7) == est  # reproducible
-        np.random.seed(7)  # rliable 1.2.0 resamples with the global generator, not random_state
+        np.random.seed(7)  # noqa: NPY002 -- rliable 1.2.0 resamples with the global generator, not random_state
         point, ci = rly.get_interval_estimates({"a": scores}, lambda x, f=func: np.array([f(x)]), reps=500,
                                                random_state=np.random.RandomState(7))
-        np.random.set_state(before)
+        np.random.set_state(before)  # noqa: NPY002
         assert est.value == point["a"][0]
         assert (est.lo, est.hi) == (ci["a"][0][0], ci["a"][1][0])
         assert est.lo <= est.value <= est.hi

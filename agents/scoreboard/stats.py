@@ -55,8 +55,8 @@ def interval(scores, aggregate: str = "iqm", reps: int = DEFAULT_REPS, seed: int
     func = _aggregate(aggregate)
     # rliable 1.2.0's StratifiedBootstrap.update_indices draws with NumPy's *global* generator
     # (np.random.choice), whatever random_state says: seed it for a reproducible interval, then restore it
-    saved = np.random.get_state()
-    np.random.seed(seed)
+    saved = np.random.get_state()  # noqa: NPY002
+    np.random.seed(seed)  # noqa: NPY002
     try:
         with warnings.catch_warnings():  # arch's notice that rliable still passes a RandomState
             warnings.filterwarnings("ignore", message=r"random_state is deprecated", category=FutureWarning)
@@ -65,7 +65,7 @@ def interval(scores, aggregate: str = "iqm", reps: int = DEFAULT_REPS, seed: int
                 confidence_interval_size=CONFIDENCE, random_state=np.random.RandomState(seed),
             )
     finally:
-        np.random.set_state(saved)
+        np.random.set_state(saved)  # noqa: NPY002
     return Estimate(float(point["x"][0]), float(ci["x"][0][0]), float(ci["x"][1][0]))
 
 
