@@ -3,9 +3,11 @@ of their period, and a clean stop on Ctrl-C / SIGTERM."""
 
 from __future__ import annotations
 
+import csv
 import json
 import math
 import signal
+import time
 from pathlib import Path
 
 import numpy as np
@@ -15,6 +17,9 @@ from agents.episodes import episode_metrics, run_episode, run_episodes_vec
 from agents.rundir import RunPaths, save_checkpoint, save_model
 from drill_env.cli import StopFlag, atomic_output
 from drill_env.metrics import METRIC_NAMES
+
+#: per-evaluation rows of a run (:meth:`PaperEvalCallback._log_progress`)
+EVAL_PROGRESS_FILE = "eval_progress.csv"
 
 
 class _PolicyOnRaw:
@@ -92,6 +97,27 @@ class PaperEvalCallback(BaseCallback):
     def _on_training_start(self) -> None:
         self._last_eval = self.num_timesteps
         self._load_history(self.num_timesteps)
+        self._t0 = time.perf_counter()
+        self._wall_before = 0.0  # training wall time of earlier sessions of this run (timing.json)
+        if self.run.timing.is_file():
+            try:
+                self._wall_before = float(json.loads(self.run.timing.read_text()).get("wall_s", 0.0))
+            except (OSError, ValueError, TypeError, AttributeError):
+                pass
+
+    def _log_progress(self, m: dict[str, float]) -> None:
+        """One row of ``eval_progress.csv``: env steps, training wall time so far (s, evaluations included)
+        and J per evaluation WOB -- what benchmarks/bench_train.py reads for the time to beat the baselines."""
+        row = {"num_timesteps": int(self.num_timesteps),
+               "train_wall_s": self._wall_before + time.perf_counter() - getattr(self, "_t0", time.perf_counter()),
+               "J": m["J"], **{f"J_{w:g}kN": m[f"J_{w:g}kN"] for w in self.wob_kn}}
+        path = self.run.root / EVAL_PROGRESS_FILE
+        new = not path.is_file()
+        with open(path, "a", newline="") as fh:
+            wr = csv.DictWriter(fh, fieldnames=list(row))
+            if new:
+                wr.writeheader()
+            wr.writerow(row)
 
     def _load_history(self, upto: int) -> None:
         """Evaluations of earlier sessions of this run, up to step ``upto`` (later ones were of training lost
@@ -181,6 +207,7 @@ class PaperEvalCallback(BaseCallback):
             self.logger.record(f"eval/{k}", v)
         self.logger.record("eval/J_percent", 100.0 * m["J"])
         self._save_history(returns, lengths, m["J"])
+        self._log_progress(m)
         if m[self.select_key] < self.best_j:
             self.best_j = m[self.select_key]
             save_model(self.model, self.run.best_model, self.run.best_vecnormalize)

@@ -698,6 +698,8 @@ class Trainer:
             row[f"J_best_{w:g}kN"] = float(res.J[ib, sel].mean())
             if res.rop is not None:
                 row[f"rop_best_{w:g}kN"] = float(res.rop[ib, sel].mean())
+        for i, (ww, rr) in enumerate(self.scenarios):  # per scenario: what the time to beat the baselines reads
+            row[f"J_best_{_scenario_key(ww, rr)}"] = float(res.J[ib, i])
             if res.J.shape[0] > pop:
                 row[f"J_mean_policy_{w:g}kN"] = float(res.J[pop, sel].mean())
         row["wall_s"] = self.state.wall_s

@@ -1,7 +1,17 @@
 """Training throughput of SAC and PPO on DrillString-v0: SB3 on the native vector env against SB3 on a
-DummyVecEnv of single envs, and where the time goes.
+DummyVecEnv of single envs, and where the time goes; and (``--time-to-beat``) the wall time until each
+algorithm's runs first beat the best classical baseline at all four paper WOBs.
 
     python benchmarks/bench_train.py [--steps 8000] [--control-dt 0.1] [--repeats 2]
+    python benchmarks/bench_train.py --time-to-beat runs/scoreboard/*_seed* [--bare-rows 216]
+
+**Time to beat** (:mod:`agents.time_to_beat`): the targets are the lowest J of the classical baselines (paper,
+tuned, industrial) at 100 / 120 / 140 / 160 kN, 100 rpm, computed here through ``agents.evaluation``; each run
+folder's own per-evaluation record (SB3: ``eval_progress.csv``, every ``eval_freq`` steps; cmaes:
+``progress.csv``, every generation) gives the first point at which J is below the target at every WOB, its
+training wall time (evaluations included) and env steps. For direct-search runs it also prints generations per
+minute and env-steps/s during training, against the bare ``make_vec`` rate of the same number of rows measured
+in the same invocation (``--bare-rows``, default 216 = (17 + 1) candidates x 12 scenarios).
 
 For each algorithm, with the shipped hyperparameters (agents/hyperparams/<algo>.yml; SAC at its n_envs,
 PPO at its n_envs), one ``learn()`` run is timed on each VecEnv -- ``dummy`` (SB3's DummyVecEnv of
@@ -119,14 +129,75 @@ def _grad_steps(model) -> int:
     return n
 
 
+def bare_make_vec_rate(rows: int, ticks: int = 2000) -> float:
+    """env-steps/s of ``make_vec(rows)`` with a fixed action array (no policy), as bench_cmaes measures it."""
+    import gymnasium as gym
+    import numpy as np
+
+    import drill_env  # noqa: F401
+
+    env = gym.make_vec("DrillString-v0", num_envs=rows, vectorization_mode="vector_entry_point", t_end=100.0)
+    env.reset(seed=0)
+    a = np.zeros((rows, 2), dtype=np.float32)
+    env.step(a)
+    t0 = time.perf_counter()
+    for _ in range(ticks):
+        env.step(a)
+    rate = rows * ticks / (time.perf_counter() - t0)
+    env.close()
+    return rate
+
+
+def time_to_beat(runs: list[str], bare_rows: int) -> int:
+    from agents.time_to_beat import PAPER_WOBS, best_baseline_j, best_ratio, first_beat, read_progress
+
+    best = best_baseline_j()
+    targets = {w: best[w][1] for w in PAPER_WOBS}
+    print("best classical baseline (DrillString-v0, eq. 6, 100 rpm): "
+          + ", ".join(f"{w:g} kN {best[w][0]} {100 * best[w][1]:.2f} %" for w in PAPER_WOBS))
+    bare = bare_make_vec_rate(bare_rows)
+    print(f"bare make_vec({bare_rows}): {bare:,.0f} env-steps/s")
+    print("| run | algo | records | first beats all four at | env steps | wall s | best worst-ratio J/target |")
+    print("|---|---|---:|---|---:|---:|---:|")
+    for run in runs:
+        try:
+            pr = read_progress(Path(run))
+        except (ValueError, OSError, KeyError) as exc:
+            print(f"| {run} | - | - | unreadable: {exc} | | | |")
+            continue
+        hit = first_beat(pr, targets)
+        where = "never" if hit is None else f"record {hit[2] + 1}"
+        wall = "-" if hit is None else f"{hit[0]:.0f}"
+        steps = "-" if hit is None else f"{hit[1]:,}"
+        print(f"| {run} | {pr.algo} | {len(pr.wall_s)} | {where} | {steps} | {wall} | "
+              f"{best_ratio(pr, targets):.3f} |")
+        if pr.algo == "cmaes" and len(pr.wall_s) > 1:
+            gens, wall_s, steps_n = len(pr.wall_s), pr.wall_s[-1], pr.env_steps[-1]
+            rate = steps_n / max(wall_s, 1e-9)
+            print(f"    {gens} generations in {wall_s:.0f} s: {60 * gens / wall_s:.1f} generations/min, "
+                  f"{rate:,.0f} env-steps/s during training = {rate / bare:.2f} x the bare make_vec rate")
+        elif len(pr.wall_s) > 1:
+            rate = pr.env_steps[-1] / max(pr.wall_s[-1], 1e-9)
+            print(f"    {pr.env_steps[-1]:,} env steps in {pr.wall_s[-1]:.0f} s: {rate:,.0f} env-steps/s "
+                  f"during training ({pr.source})")
+    return 0
+
+
 def main(argv=None) -> None:
     p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--time-to-beat", nargs="+", metavar="RUN",
+                   help="run folders: print the wall time until each first beats the best classical baseline at "
+                   "all four paper WOBs (no training is done)")
+    p.add_argument("--bare-rows", type=int, default=216, help="rows of the bare make_vec rate (--time-to-beat)")
     p.add_argument("--steps", type=int, default=8000, help="env steps per learn() run")
     p.add_argument("--control-dt", type=float, default=0.1)
     p.add_argument("--repeats", type=int, default=2,
                    help="learn() runs per algorithm and VecEnv, alternating dummy/native; the fastest is kept "
                    "(a shared machine's load comes and goes)")
     args = p.parse_args(argv)
+    if args.time_to_beat:
+        time_to_beat(args.time_to_beat, args.bare_rows)
+        return
     bare = bare_env_rate(args.control_dt, 5000)
     print(f"bare env.step (random actions, control_dt {args.control_dt:g} s): {bare:,.0f} steps/s")
     for algo in ("sac", "ppo"):

@@ -79,6 +79,39 @@ def test_fitness_J_is_the_J_evaluate_reports():
             env.close()
 
 
+def test_rop_penalty_is_the_shortfall_below_the_floor():
+    """The trainer's ROP ratio (rectangle rule) is drill_env.metrics' (trapezoid) of the same episode to the
+    end-point term, and the penalty is weight x max(0, floor - ROP)."""
+    cfg = PolicyConfig()
+    params = candidates(cfg, "dynwob", n=2)
+    pen = {"rop_shortfall": 3.0, "rop_floor": 0.99}
+    res = BatchEvaluator(EvalSpec("DrillString-v0", {"t_end": 3.0}, SCENARIOS, cfg.to_dict(), pen)).evaluate(
+        params, [0, 1])
+    for c in range(2):
+        for s, (wob, rpm) in enumerate(SCENARIOS):
+            env = gym.make("DrillString-v0", wob_kn=wob, rpm=rpm, t_end=3.0)
+            traj = run_episode(env, DirectPolicy(cfg, params[c]), seed=s)
+            m = episode_metrics(traj, env.unwrapped.omega_ref, env.unwrapped.wob_ref)
+            assert res.rop[c, s] == pytest.approx(m["rop_ratio"], abs=2e-3)
+            assert res.penalty[c, s] == pytest.approx(3.0 * max(0.0, 0.99 - res.rop[c, s]), abs=1e-15)
+            env.close()
+    assert (res.penalty > 0).any()
+
+
+def test_warm_start_from_a_policy_file(tmp_path):
+    """--init PATH starts the search at that policy's parameters; a policy of another config is refused."""
+    from agents.cmaes import start_params
+    from drill_env.cli import CLIError
+
+    cfg = PolicyConfig()
+    x = candidates(cfg, "dynwob", n=1)[0]
+    DirectPolicy(cfg, x).save(tmp_path / "p.json")
+    np.testing.assert_array_equal(start_params(cfg, str(tmp_path / "p.json"), seed=0), x)
+    other = PolicyConfig.from_dict({**cfg.to_dict(), "speed_lags_s": [1.0]})
+    with pytest.raises(CLIError, match="policy config differs"):
+        start_params(other, str(tmp_path / "p.json"), seed=0)
+
+
 @pytest.mark.parametrize("init", ["pi", "dynwob"])
 def test_warm_start_is_the_paper_controller(init):
     """Hat schedule on the paper WOBs: the initial policy acts as baselines.PIPolicy / DynamicWOBPolicy."""

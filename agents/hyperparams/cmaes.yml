@@ -55,9 +55,11 @@ DrillStringRig-v0:
   policy:
     class: linear
     actions: [torque, wob]
+    string_torque: true
     speed_lags_s: [0.5, 1.0, 1.5, 2.0]
     startup_tau_s: [1.0, 3.0]
     schedule_wob: hat
+    wob_knots_kn: [100, 120, 140, 160]
     schedule_rpm: linear
   train_scenarios: {wob_kn: [100, 120, 140, 160], rpm: [60, 90, 120]}
   env_kwargs: {t_end: 100}

@@ -14,17 +14,46 @@
 # * 8 envs, 2 gradient steps per vector step: the simulator is cheap, the gradient steps are not.
 # * a linear actor (net_arch pi: []) -- a PI law is linear in the surface observation -- and a 64x64 critic.
 DrillString-v0:
-  n_timesteps: 600000
+  n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 8
   normalize: {norm_obs: true, norm_reward: true}
-  env_kwargs: {control_dt: 0.1, torque_max_knm: 16, randomize: {wob_kn: [100, 160]}}
+  env_kwargs: {control_dt: 0.1, torque_max_knm: 16, randomize: {wob_kn: [100, 160], rpm: [80, 120]}}
   eval_freq: 20000
   eval_wob_kn: [100, 120, 140, 160]
   checkpoint_freq: 100000
   # memory (issue 10): the observation plus itself 0.5 / 1 / 1.5 / 2 s ago (agents/obs_history.py) -- the
   # lags the direct-search policies use for the same reason: the surface sees the bit only through the
   # string's delayed torque and speed waves
+  obs_history: {lags_s: [0.5, 1.0, 1.5, 2.0]}
+  warmup: {kp: [0, 1000], ki: [0, 300], noise: 0.1}
+  hyperparameters:
+    learning_rate: 0.001
+    buffer_size: 300000
+    batch_size: 256
+    gamma: 0.98
+    n_steps: 25
+    tau: 0.01
+    learning_starts: 20000
+    train_freq: 1
+    gradient_steps: 2
+    ent_coef: auto_0.1
+    policy_kwargs: "dict(net_arch=dict(pi=[], qf=[64, 64]))"
+
+# The rig variant (issue 10 item 3): the same agent on DrillStringRig-v0 -- its lags, slew limits, 1 % sensor
+# noise and its randomization (WOB_ref 100-160 kN, omega_ref 60-120 rpm, start 50-90 rpm, friction and
+# actuator lags scaled) on by default; evaluated (best-model selection) on the rig's nominal scenario. At a
+# 0.1 s tick the rig's 20 ms sensor delay is taken as one tick (0.1 s: at least the rig's delay, never less).
+DrillStringRig-v0:
+  n_timesteps: 300000
+  policy: MlpPolicy
+  n_envs: 8
+  normalize: {norm_obs: true, norm_reward: true}
+  env_kwargs: {control_dt: 0.1, torque_max_knm: 16, sensor_delay_ticks: 1}
+  eval_env_kwargs: {randomize: null}
+  eval_freq: 20000
+  eval_wob_kn: [100, 120, 140, 160]
+  checkpoint_freq: 100000
   obs_history: {lags_s: [0.5, 1.0, 1.5, 2.0]}
   warmup: {kp: [0, 1000], ki: [0, 300], noise: 0.1}
   hyperparameters:

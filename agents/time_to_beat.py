@@ -1,0 +1,107 @@
+"""Training wall time until a run first beats the best classical baseline at every paper WOB on
+``DrillString-v0`` (issue 10's speed target), read from the run folder's own per-evaluation records.
+
+* SB3 runs (train.py --algo sac|ppo): ``eval_progress.csv`` (:class:`agents.callbacks.PaperEvalCallback`):
+  env steps, training wall time (evaluations included, earlier sessions of a resumed run added) and J at
+  each ``eval_wob_kn`` (100 rpm, the deterministic policy). Older runs without it fall back to the
+  TensorBoard scalars ``eval/J_<W>kN``, timed from the creation stamp of the event file (one session only).
+* direct search (train.py --algo cmaes): ``progress.csv``, the generation's best candidate's J on each
+  training scenario (``J_best_<W>kN_100rpm``) and the evaluation wall time so far (``wall_s``).
+
+The baseline targets are computed, not typed: :func:`best_baseline_j` evaluates every classical baseline
+(paper, tuned, industrial) through :mod:`agents.evaluation` on the same scenarios and takes the lowest J per
+WOB.
+"""
+
+from __future__ import annotations
+
+import csv
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+PAPER_WOBS = (100.0, 120.0, 140.0, 160.0)
+CLASSICAL = ("pi", "dynwob", "pi-tuned", "dynwob-tuned", "softspeed", "ztorque")
+
+
+def best_baseline_j(wobs=PAPER_WOBS, rpm: float = 100.0, t_end: float = 100.0,
+                    names=CLASSICAL, log=lambda *a, **k: None) -> dict[float, tuple[str, float]]:
+    """{WOB kN: (baseline name, J)} of the best classical baseline on DrillString-v0 (default law, seed 0)."""
+    from agents.evaluation import EvalPlan, evaluate, resolve_policies
+
+    specs = resolve_policies(list(names), "cpu")
+    rows, _ = evaluate(specs, EvalPlan(wobs=list(wobs), rpms=[rpm], t_end=t_end), log=log)
+    best: dict[float, tuple[str, float]] = {}
+    for r in rows:
+        w = float(r["wob_kn"])
+        if w not in best or r["J"] < best[w][1]:
+            best[w] = (r["policy"], float(r["J"]))
+    return best
+
+
+@dataclass
+class Progress:
+    """The per-evaluation record of one run: wall time (s), env steps and J per WOB at each point."""
+
+    algo: str
+    wall_s: list[float]
+    env_steps: list[int]
+    J: dict[float, list[float]]
+    source: str
+
+
+def _read_csv(path: Path) -> list[dict[str, str]]:
+    with open(path, newline="") as fh:
+        return list(csv.DictReader(fh))
+
+
+def read_progress(run: Path, wobs=PAPER_WOBS, rpm: float = 100.0) -> Progress:
+    """The run's records (see the module docstring); ValueError if the folder has none."""
+    run = Path(run)
+    if (run / "progress.csv").is_file():  # direct search
+        rows = _read_csv(run / "progress.csv")
+        key = {w: f"J_best_{w:g}kN_{rpm:g}rpm" for w in wobs}
+        if rows and not all(k in rows[0] for k in key.values()):
+            raise ValueError(f"{run}/progress.csv has no per-scenario J at {rpm:g} rpm (a run older than this "
+                             "record)")
+        return Progress("cmaes", [float(r["wall_s"]) for r in rows], [int(float(r["env_steps"])) for r in rows],
+                        {w: [float(r[key[w]]) for r in rows] for w in wobs}, "progress.csv")
+    algo = "sb3"
+    cfg = run / "config.yml"
+    if cfg.is_file():
+        import yaml
+
+        algo = str((yaml.safe_load(cfg.read_text()) or {}).get("algo", algo))
+    if (run / "eval_progress.csv").is_file():
+        rows = _read_csv(run / "eval_progress.csv")
+        return Progress(algo, [float(r["train_wall_s"]) for r in rows], [int(r["num_timesteps"]) for r in rows],
+                        {w: [float(r[f"J_{w:g}kN"]) for r in rows] for w in wobs}, "eval_progress.csv")
+    events = sorted((run / "tb").rglob("events.out.tfevents.*")) if (run / "tb").is_dir() else []
+    if not events:
+        raise ValueError(f"{run}: no progress.csv, eval_progress.csv or TensorBoard events")
+    from tensorboard.backend.event_processing.event_accumulator import EventAccumulator
+
+    ev = events[0]
+    start = float(ev.name.split(".")[3])  # events.out.tfevents.<unix time>.<host>: written when learn() starts
+    acc = EventAccumulator(str(ev.parent), size_guidance={"scalars": 0})
+    acc.Reload()
+    series = {w: acc.Scalars(f"eval/J_{w:g}kN") for w in wobs}
+    n = min(len(s) for s in series.values())
+    return Progress(algo, [series[wobs[0]][i].wall_time - start for i in range(n)],
+                    [int(series[wobs[0]][i].step) for i in range(n)],
+                    {w: [series[w][i].value for i in range(n)] for w in wobs}, "tensorboard (one session)")
+
+
+def first_beat(p: Progress, targets: dict[float, float]) -> tuple[float, int, int] | None:
+    """(wall s, env steps, record index) of the first record with J < target at every WOB, or None."""
+    for i in range(len(p.wall_s)):
+        if all(p.J[w][i] < targets[w] for w in targets):
+            return p.wall_s[i], p.env_steps[i], i
+    return None
+
+
+def best_ratio(p: Progress, targets: dict[float, float]) -> float:
+    """The lowest over the records of the worst ratio J / target over the WOBs (< 1: beaten somewhere)."""
+    if not p.wall_s:
+        return math.nan
+    return min(max(p.J[w][i] / targets[w] for w in targets) for i in range(len(p.wall_s)))

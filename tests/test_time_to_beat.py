@@ -1,0 +1,49 @@
+"""Time to beat the best classical baseline (agents/time_to_beat.py, benchmarks/bench_train.py --time-to-beat):
+the records it reads are the runs' own, and the first record below every target is found."""
+
+import csv
+import json
+
+import pytest
+
+from agents.time_to_beat import Progress, best_ratio, first_beat, read_progress
+from tests.test_cmaes import tiny_run
+
+TARGETS = {100.0: 0.05, 120.0: 0.06}
+
+
+def test_first_beat_needs_every_wob_below_its_target():
+    p = Progress("x", [10.0, 20.0, 30.0, 40.0], [1, 2, 3, 4],
+                 {100.0: [0.04, 0.06, 0.049, 0.01], 120.0: [0.07, 0.05, 0.059, 0.01]}, "test")
+    assert first_beat(p, TARGETS) == (30.0, 3, 2)
+    assert best_ratio(p, TARGETS) == pytest.approx(max(0.01 / 0.05, 0.01 / 0.06))
+    never = Progress("x", [1.0], [1], {100.0: [0.05], 120.0: [0.01]}, "test")  # equal is not below
+    assert first_beat(never, TARGETS) is None
+
+
+def test_sb3_eval_progress_is_read(tmp_path):
+    with open(tmp_path / "eval_progress.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["num_timesteps", "train_wall_s", "J", "J_100kN", "J_120kN"])
+        w.writeheader()
+        w.writerow({"num_timesteps": 20000, "train_wall_s": 61.5, "J": 0.1, "J_100kN": 0.2, "J_120kN": 0.1})
+        w.writerow({"num_timesteps": 40000, "train_wall_s": 130.0, "J": 0.03, "J_100kN": 0.04, "J_120kN": 0.03})
+    (tmp_path / "config.yml").write_text("algo: sac\n")
+    p = read_progress(tmp_path, wobs=(100.0, 120.0))
+    assert p.algo == "sac" and first_beat(p, TARGETS) == (130.0, 40000, 1)
+
+
+def test_cmaes_progress_has_the_per_scenario_J_it_reads(tmp_path):
+    run = tmp_path / "run"
+    assert tiny_run(run, 2) == 0
+    p = read_progress(run, wobs=(120.0, 160.0))
+    best = json.loads((run / "best.json").read_text())
+    assert p.algo == "cmaes" and len(p.wall_s) == 2 and p.wall_s[1] > p.wall_s[0]
+    # the record of the generation whose best candidate is the run's best equals best.json's training J
+    g = best["generation"] - 1
+    for w in (120.0, 160.0):
+        assert p.J[w][g] == pytest.approx(best["train_J"][f"{w:g}kN_100rpm"], rel=1e-12)
+
+
+def test_a_folder_without_records_is_a_clear_error(tmp_path):
+    with pytest.raises(ValueError, match="no progress.csv"):
+        read_progress(tmp_path)
