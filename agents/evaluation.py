@@ -128,6 +128,11 @@ class EvalPlan:
         kw = {**spec.env_kwargs, **self.extra, "wob_kn": wob, "rpm": rpm, "t_end": self.t_end}
         if self.env_id == RIG_ENV_ID:  # the case is the nominal scenario; episodes are drawn around it
             kw["randomize"] = self.randomize
+            if "sensor_delay_ticks" not in kw:  # the rig's 20 ms in this policy's ticks (0.1 s agents: 1 tick)
+                from drill_env.env_config import EnvConfig
+                from drill_env.presets import rig_sensor_delay_ticks
+
+                kw["sensor_delay_ticks"] = rig_sensor_delay_ticks(kw.get("control_dt", EnvConfig.control_dt))
         elif self.randomize:
             kw["randomize"] = self.randomize
         return kw

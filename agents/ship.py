@@ -3,9 +3,10 @@
     python -m agents.ship runs/sac_20250101-120000 sac [--final]
 
 Takes the run's best model (lowest eval J on the paper scenario; ``--final`` for the final one) and writes
-``model.zip``, ``vecnormalize.pkl``, ``config.yml``, ``command.txt`` (the training command) and
-``best.json`` (the eval metrics at selection) into the target folder, which ``evaluate.py`` accepts as a
-policy.
+``model.zip``, ``vecnormalize.pkl``, ``config.yml``, ``command.txt`` (the training command), ``best.json``
+(the eval metrics at selection) and ``timing.json`` (training wall time and env steps) into the target
+folder, which ``evaluate.py`` accepts as a policy. A direct-search run (train.py --algo cmaes) ships its
+``best_policy.json`` (``--final``: ``mean_policy.json``, the last distribution mean) as ``policy.json``.
 """
 
 from __future__ import annotations
@@ -20,11 +21,25 @@ from drill_env.cli import EXIT_BAD_INPUT, CLIError, OneLineErrorParser, print_er
 
 def ship(run_dir: Path, name: str, final: bool = False, root: Path | None = None) -> Path:
     run = RunPaths(run_dir)
+    dest = (root or Path(__file__).resolve().parent / "pretrained") / name
+    if (run.root / "best_policy.json").is_file():  # direct search
+        from agents.cmaes import MEAN_POLICY_FILE
+        from agents.direct_policy import RUN_POLICY_FILE, SHIPPED_POLICY_FILE
+
+        src = run.root / (MEAN_POLICY_FILE if final else RUN_POLICY_FILE)
+        for p in (src, run.config, run.command):
+            if not p.is_file():
+                raise CLIError(f"{p} is missing")
+        dest.mkdir(parents=True, exist_ok=True)
+        shutil.copyfile(src, dest / SHIPPED_POLICY_FILE)
+        for p in (run.config, run.command, run.best_json, run.timing):
+            if p.is_file() and not (final and p == run.best_json):
+                shutil.copyfile(p, dest / p.name)
+        return dest
     model, vn = (run.model, run.vecnormalize) if final else (run.best_model, run.best_vecnormalize)
     for p in (model, run.config, run.command):
         if not p.is_file():
             raise CLIError(f"{p} is missing")
-    dest = (root or Path(__file__).resolve().parent / "pretrained") / name
     dest.mkdir(parents=True, exist_ok=True)
     shutil.copyfile(model, dest / "model.zip")
     if vn.is_file():
@@ -33,6 +48,8 @@ def ship(run_dir: Path, name: str, final: bool = False, root: Path | None = None
     shutil.copyfile(run.command, dest / "command.txt")
     if not final and run.best_json.is_file():
         shutil.copyfile(run.best_json, dest / "best.json")
+    if run.timing.is_file():
+        shutil.copyfile(run.timing, dest / "timing.json")
     return dest
 
 

@@ -189,3 +189,21 @@ def test_make_vec_conforms_is_deterministic_and_pickles(env_id):
                 clone = pickle.loads(pickle.dumps(vec))
         vec.close()
         twin.close()
+
+
+def test_rig_sensor_delay_is_20_ms_in_every_policy_tick():
+    """The rig's delay is a time (20 ms): its registered 2 ticks at the default tick, and what the evaluation
+    gives a policy of another tick (rounded up, never shorter) unless the policy sets its own."""
+    from agents.evaluation import EvalPlan, PolicySpec
+    from drill_env import RIG_ENV_ID
+    from drill_env.env_config import EnvConfig
+    from drill_env.presets import RIG, rig_sensor_delay_ticks
+
+    assert RIG["sensor_delay_ticks"] == rig_sensor_delay_ticks(EnvConfig.control_dt) == 2
+    plan = EvalPlan(wobs=[120.0], rpms=[100.0], env_id=RIG_ENV_ID)
+    for dt, ticks in ((0.01, 2), (0.1, 1), (0.015, 2), (0.005, 4)):
+        kw = plan.env_kwargs(PolicySpec("a", "agent", None, {"control_dt": dt}), 120.0, 100.0)
+        assert kw["sensor_delay_ticks"] == ticks and ticks * dt >= 0.02 - 1e-12
+    kw = plan.env_kwargs(PolicySpec("a", "agent", None, {"control_dt": 0.1, "sensor_delay_ticks": 3}), 120.0, 100.0)
+    assert kw["sensor_delay_ticks"] == 3
+    assert plan.env_kwargs(PolicySpec("pi", "pi"), 120.0, 100.0)["sensor_delay_ticks"] == 2
