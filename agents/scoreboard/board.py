@@ -141,6 +141,7 @@ def headline(board: dict[str, Any]) -> list[str]:
                          f"{b['rop_ratio']:.2f})")
         if parts:
             lines.append(f"{title}: " + "; ".join(parts))
+        lines += agent_counts(title, sec, tags[key])
     rnd = board["rig"]["randomized"]
     ents = rnd["policies"]
     ags = [e for e in ents if e["kind"] == "agent"]
@@ -165,9 +166,30 @@ def headline(board: dict[str, Any]) -> list[str]:
     if seeds["algos"]:
         for a in seeds["algos"]:
             o = a["overall"]
-            lines.append(f"training seeds, {a['algo']} ({a['n_seeds']} seeds): IQM J {100 * o['iqm']['value']:.2f} % "
+            n = f"{a['n_seeds']} seed" + ("" if a["n_seeds"] == 1 else "s")
+            lines.append(f"training seeds, {a['algo']} ({n}): IQM J {100 * o['iqm']['value']:.2f} % "
                          f"[{100 * o['iqm']['lo']:.2f}, {100 * o['iqm']['hi']:.2f}], mean {100 * o['mean']:.2f} ± "
                          f"{100 * o['std']:.2f} %")
     else:
         lines.append(seeds["message"] or "no training-seed runs")
     return lines
+
+
+def agent_counts(title: str, sec: dict[str, Any], tags: dict[str, str]) -> list[str]:
+    """One line per agent: at how many WOBs its J is below the best classical baseline's (and at most half
+    of it), the range of its ratio, and at how many its ROP ratio is at least that baseline's."""
+    best = {b["wob_kn"]: b for b in sec["best_baseline"]}
+    out = []
+    names = list(dict.fromkeys(r["policy"] for r in sec["rows"] if r["kind"] == "agent"))
+    for n in names:
+        rs = [r for r in sec["rows"] if r["policy"] == n and r["J_ratio"] is not None]
+        if not rs:
+            continue
+        ratios = [r["J_ratio"] for r in rs]
+        below = sum(x < 1.0 for x in ratios)
+        half = sum(x <= 0.5 for x in ratios)
+        rop = sum(r["rop_ratio"] >= best[r["wob_kn"]]["rop_ratio"] for r in rs if r["wob_kn"] in best)
+        out.append(f"{title}, {tags.get(n, n)}: below the best classical J at {below}/{len(rs)} WOBs, at most half "
+                   f"of it at {half}/{len(rs)} (x{min(ratios):.2f}-x{max(ratios):.2f}); ROP ratio >= the best "
+                   f"classical's at {rop}/{len(rs)}")
+    return out

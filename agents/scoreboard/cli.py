@@ -149,7 +149,9 @@ def load_seed_specs(folder: Path, used: set[str], device: str, plan, progress):
         t = r.timing or {}
         records.append({"algo": r.algo, "seed": r.seed, "folder": r.path.name, "name": spec.name,
                         "path": _shown(r.path), "trained_on": info.trained_on, "warm_started": info.warm_started,
-                        "wall_s": _num(t.get("wall_s")), "env_steps": _int(t.get("env_steps"))})
+                        "wall_s": _num(t.get("wall_s")), "env_steps": _int(t.get("env_steps")),
+                        "model": _shown(spec.agent.path.relative_to(r.path)) if spec.agent.path.is_relative_to(r.path)
+                        else _shown(spec.agent.path)})
         specs.append(spec)
     if runs and not specs:
         message = f"no usable training-seed run in {_shown(folder)} ({len(runs)} folder(s), none loadable)"

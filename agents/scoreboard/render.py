@@ -28,6 +28,10 @@ CSV_COLUMNS = ("section", "env_id", "policy", "wob_kn", "rpm", "episode", "seed"
                "terminated", "drawn_wob_kn", "drawn_rpm", "drawn_initial_rpm", "scale_a1", "scale_a2", "scale_beta")
 
 
+def _seeds(n: int) -> str:
+    return f"{n} seed" + ("" if n == 1 else "s")
+
+
 def _fmt(fmt: str, v, scale: float = 1.0) -> str:
     if v is None or (isinstance(v, float) and not math.isfinite(v)):
         return "–"
@@ -136,15 +140,15 @@ def seed_tables(seeds: dict[str, Any], wobs) -> list[str]:
             warm = " (warm-started)" if any(r.get("warm_started") for r in a["runs"]) else ""
             out.append(f"| {a['algo']}{warm} | {a['n_seeds']} | " + " | ".join(per)
                        + f" | {_pct(o['iqm'])} | {100 * o['mean']:.2f} ± {100 * o['std']:.2f} | {walls} |")
-        out += ["", "Per seed (J %, training wall time, env steps):", "",
-                "| run | seed | " + " | ".join(f"{w:g} kN" for w in wobs) + " | wall (s) | env steps |",
-                "|---|---:|" + "---:|" * len(wobs) + "---:|---:|"]
+        out += ["", "Per seed (J %, the policy file evaluated, training wall time and env steps from timing.json):",
+                "", "| run | seed | " + " | ".join(f"{w:g} kN" for w in wobs) + " | evaluated | wall (s) | env steps |",
+                "|---|---:|" + "---:|" * len(wobs) + "---|---:|---:|"]
         for a in seeds["algos"]:
             for r in a["runs"]:
                 js = " | ".join(f"{100 * j:.2f}" for j in r["J"])
                 wall = _fmt("{:.0f}", r.get("wall_s")) if r.get("wall_s") is not None else "n/a"
                 steps = f"{r['env_steps']:,}" if r.get("env_steps") is not None else "n/a"
-                out.append(f"| `{r['folder']}` | {r['seed']} | {js} | {wall} | {steps} |")
+                out.append(f"| `{r['folder']}` | {r['seed']} | {js} | `{r.get('model', '')}` | {wall} | {steps} |")
     if seeds.get("unusable"):
         out.append("")
     for u in seeds.get("unusable", []):
@@ -181,6 +185,8 @@ def v0_rig_notes(board: dict[str, Any]) -> list[str]:
             verdict = f" **Its advantage on v0 disappears on the rig at {', '.join(lost)} kN.**"
         elif kept:
             verdict = f" It keeps its advantage on the rig at {', '.join(kept)} kN."
+        else:
+            verdict = " It does not beat the best classical baseline on v0 at any WOB."
         notes.append(f"- `{p['name']}` (trained on {p['trained_on']}): J / best classical, v0 → rig nominal: "
                      + "; ".join(parts) + tail + "." + verdict)
     return notes
@@ -192,13 +198,17 @@ def policy_lines(board: dict[str, Any]) -> list[str]:
         if p["kind"] == "agent":
             tags = (" **warm-started**" if p["warm_started"] else "") + f", trained on {p['trained_on']}"
             out.append(f"- `{p['name']}`: {p['algo'].upper()} agent `{p['path']}`{tags}")
-        else:
-            out.append(f"- `{p['name']}`: {BASELINE_KINDS.get(p['name'], p['name'])}")
-            for sec in ("v0", "rig"):
-                d = p.get("design", {}).get(sec) or {}
-                if d:
-                    out.append(f"  - {'v0' if sec == 'v0' else 'rig'}: "
-                               + "; ".join(f"{float(w):g} kN: {t}" for w, t in d.items()))
+            continue
+        out.append(f"- `{p['name']}`: {BASELINE_KINDS.get(p['name'], p['name'])}")
+        designs = {sec: d for sec, d in (p.get("design") or {}).items() if d}
+        texts = {t for d in designs.values() for t in d.values()}
+        if len(texts) == 1:  # one design everywhere
+            out[-1] += f": {texts.pop()}, at every WOB on both envs"
+            continue
+        if len(designs) == 2 and designs["v0"] == designs["rig"]:
+            designs = {"v0 and rig": designs["v0"]}
+        for sec, d in designs.items():
+            out.append(f"  - {sec}: " + "; ".join(f"{float(w):g} kN: {t}" for w, t in d.items()))
     return out
 
 
@@ -316,7 +326,7 @@ def plot_j_v0(path: Path, board: dict[str, Any]) -> None:
         lo = np.array([100 * p["iqm"]["lo"] for p in a["per_wob"]])
         hi = np.array([100 * p["iqm"]["hi"] for p in a["per_wob"]])
         ax.errorbar(x + (i - (k - 1) / 2) * width, v, yerr=[v - lo, hi - v], fmt="D", ms=5, capsize=3,
-                    label=f"{a['algo']}, {a['n_seeds']} seeds (IQM, 95 % CI)")
+                    label=f"{a['algo']}, {_seeds(a['n_seeds'])} (IQM, 95 % CI)")
     _log_y(ax)
     ax.set_xticks(x, [f"{w:g} kN" for w in wobs])
     ax.set_ylabel("J (%)")
@@ -386,7 +396,7 @@ def plot_traces(path: Path, curves: dict, picks: dict[float, list[tuple[str, str
         ax.axhline(rpm, color="k", lw=0.6, ls="--")
         ax.set_title(f"WOB {w:g} kN", fontsize=10)
         ax.set_xlabel("t (s)")
-        ax.legend(fontsize=7, loc="upper right")
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), frameon=False)
     axes[0][0].set_ylabel("bit speed (rpm)")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
