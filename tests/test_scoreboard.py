@@ -56,6 +56,9 @@ def test_end_to_end_outputs(quick_board):
     assert "`cmaes_v0` (warm-started)" in md and "`cmaes_v0` (warm-started, trained on v0)" in md
     assert "![J per WOB on DrillString-v0](J_v0.png)" in md
     assert scoreboard.agent_table(board) in md  # the README's table is the report's
+    assert scoreboard.agent_table(scoreboard.load_board(out / "scoreboard.json")) == scoreboard.agent_table(board)
+    short = scoreboard.agent_table(board, agents_only=True).splitlines()
+    assert len(short) == 2 + 2 * 4 and sum("(best classical)" in ln for ln in short) == 4
     assert "`sac_seed0` not evaluated" in md and "n/a" in md
     s = board["settings"]
     assert s["t_end"] == QUICK_T_END and s["rig_episodes"] == 3 and s["law"] == "eq6"

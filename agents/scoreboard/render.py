@@ -301,11 +301,21 @@ def _log_y(ax) -> None:
     ax.grid(True, which="major", axis="y", alpha=0.3)
 
 
+def _colors(board: dict[str, Any]) -> dict[str, Any]:
+    """One color per policy and seed-spread algorithm, the same in every plot (tab10, tab20 past ten)."""
+    import matplotlib
+
+    keys = [p["name"] for p in board["policies"]] + [f"seeds:{a['algo']}" for a in board["seeds"]["algos"]]
+    cmap = matplotlib.colormaps["tab10" if len(keys) <= 10 else "tab20"]
+    return {k: cmap(i % cmap.N) for i, k in enumerate(keys)}
+
+
 def plot_j_v0(path: Path, board: dict[str, Any]) -> None:
     """J per WOB on v0 for every policy (log scale); the seed-spread algorithms as IQM with 95 % intervals."""
     plt = _plt()
     wobs = board["wobs"]
     labels = _labels(board, "label_v0")
+    colors = _colors(board)
     rows = board["v0"]["rows"]
     names = list(dict.fromkeys(r["policy"] for r in rows))
     algos = board["seeds"]["algos"]
@@ -319,13 +329,14 @@ def plot_j_v0(path: Path, board: dict[str, Any]) -> None:
         ys = [100 * by[(n, w)]["J"] if (n, w) in by else np.nan for w in wobs]
         agent = kinds.get(n) == "agent"
         ax.plot(x + (i - (k - 1) / 2) * width, ys, "s" if agent else "o", ms=6 if agent else 5,
-                mfc=None if agent else "none", label=labels.get(n, n))
+                color=colors.get(n), mfc=None if agent else "none", label=labels.get(n, n))
     for j, a in enumerate(algos):
         i = len(names) + j
         v = np.array([100 * p["iqm"]["value"] for p in a["per_wob"]])
         lo = np.array([100 * p["iqm"]["lo"] for p in a["per_wob"]])
         hi = np.array([100 * p["iqm"]["hi"] for p in a["per_wob"]])
         ax.errorbar(x + (i - (k - 1) / 2) * width, v, yerr=[v - lo, hi - v], fmt="D", ms=5, capsize=3,
+                    color=colors.get(f"seeds:{a['algo']}"),
                     label=f"{a['algo']}, {_seeds(a['n_seeds'])} (IQM, 95 % CI)")
     _log_y(ax)
     ax.set_xticks(x, [f"{w:g} kN" for w in wobs])
@@ -344,6 +355,7 @@ def plot_j_rig(path: Path, board: dict[str, Any]) -> None:
     plt = _plt()
     wobs = board["wobs"]
     labels = _labels(board, "label_rig")
+    colors = _colors(board)
     nominal = board["rig"]["nominal"]["rows"]
     rnd = board["rig"]["randomized"]["policies"]
     names = list(dict.fromkeys([r["policy"] for r in nominal] + [e["policy"] for e in rnd]))
@@ -359,13 +371,13 @@ def plot_j_rig(path: Path, board: dict[str, Any]) -> None:
         style = {"fmt": "s" if agent else "o", "ms": 6 if agent else 5, "mfc": None if agent else "none"}
         off = (i - (k - 1) / 2) * width
         ys = [100 * by[(n, w)]["J"] if (n, w) in by else np.nan for w in wobs]
-        line = a1.errorbar(x1 + off, ys, yerr=None, label=labels.get(n, n), **style)
+        a1.errorbar(x1 + off, ys, yerr=None, label=labels.get(n, n), color=colors.get(n), **style)
         e = er.get(n)
         if e is not None:
             ests = [p["mean"] for p in e["per_wob"]] + [e["mean"]]
             v = np.array([100 * m["value"] for m in ests])
             lo, hi = np.array([100 * m["lo"] for m in ests]), np.array([100 * m["hi"] for m in ests])
-            a2.errorbar(x2 + off, v, yerr=[v - lo, hi - v], capsize=2, color=line[0].get_color(), **style)
+            a2.errorbar(x2 + off, v, yerr=[v - lo, hi - v], capsize=2, color=colors.get(n), **style)
     for ax in (a1, a2):
         _log_y(ax)
     a1.set_xticks(x1, [f"{w:g} kN" for w in wobs])
@@ -381,7 +393,8 @@ def plot_j_rig(path: Path, board: dict[str, Any]) -> None:
     plt.close(fig)
 
 
-def plot_traces(path: Path, curves: dict, picks: dict[float, list[tuple[str, str]]], rpm: float, title: str) -> None:
+def plot_traces(path: Path, curves: dict, picks: dict[float, list[tuple[str, str]]], rpm: float, title: str,
+                colors: dict | None = None) -> None:
     """Bit speed vs time at each WOB for the picked policies (``picks[wob]``: (policy, legend label))."""
     plt = _plt()
     from drill_env.params import RAD_S_TO_RPM
@@ -392,11 +405,12 @@ def plot_traces(path: Path, curves: dict, picks: dict[float, list[tuple[str, str
         for name, label in picks[w]:
             tr = curves.get((name, w, rpm))
             if tr is not None:
-                ax.plot(tr["t"], np.asarray(tr["omega_bit"]) * RAD_S_TO_RPM, lw=0.8, label=label)
+                ax.plot(tr["t"], np.asarray(tr["omega_bit"]) * RAD_S_TO_RPM, lw=0.8, label=label,
+                        color=(colors or {}).get(name))
         ax.axhline(rpm, color="k", lw=0.6, ls="--")
         ax.set_title(f"WOB {w:g} kN", fontsize=10)
         ax.set_xlabel("t (s)")
-        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.2), frameon=False)
+        ax.legend(fontsize=7, loc="upper center", bbox_to_anchor=(0.5, -0.3), frameon=False)
     axes[0][0].set_ylabel("bit speed (rpm)")
     fig.suptitle(title, fontsize=10)
     fig.tight_layout()
@@ -425,8 +439,10 @@ def write_plots(paths: dict[str, Path], board: dict[str, Any], curves_v0: dict, 
     rpm = board["settings"]["rpm"]
     plot_j_v0(paths["J_v0.png"], board)
     plot_j_rig(paths["J_rig.png"], board)
+    colors = _colors(board)
     plot_traces(paths["bit_rpm_v0.png"], curves_v0, trace_picks(board["v0"]["rows"], _labels(board, "label_v0")),
-                rpm, "DrillString-v0: bit speed of the best agent and the best classical baseline")
+                rpm, "DrillString-v0: bit speed of the best agent and the best classical baseline", colors)
     plot_traces(paths["bit_rpm_rig.png"], curves_rig,
                 trace_picks(board["rig"]["nominal"]["rows"], _labels(board, "label_rig")), rpm,
-                "DrillStringRig-v0, nominal scenario: bit speed of the best agent and the best classical baseline")
+                "DrillStringRig-v0, nominal scenario: bit speed of the best agent and the best classical baseline",
+                colors)
