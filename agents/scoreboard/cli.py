@@ -112,6 +112,8 @@ def check_args(args) -> dict[str, Any]:
     if len(set(baselines)) < len(baselines):
         raise CLIError("--baselines: a baseline is given twice")
     agents = [Path(a) for a in args.agents] if args.agents is not None else shipped_agents()
+    if not baselines and not agents:
+        raise CLIError("nothing to compare: --baselines and --agents are both empty; give at least one policy")
     check_output_dir(args.out, "--out")
     return {"law": LAW, "rpm": RPM, "wobs": list(WOBS), "t_end": QUICK_T_END if args.quick else T_END,
             "rig_episodes": n, "rig_seed": 0, "rig_randomize": rig_randomize(), "bootstrap_reps": args.bootstrap_reps,
@@ -150,12 +152,19 @@ def load_seed_specs(folder: Path, used: set[str], device: str, plan, progress):
         records.append({"algo": r.algo, "seed": r.seed, "folder": r.path.name, "name": spec.name,
                         "path": _shown(r.path), "trained_on": info.trained_on, "warm_started": info.warm_started,
                         "wall_s": _num(t.get("wall_s")), "env_steps": _int(t.get("env_steps")),
-                        "model": _shown(spec.agent.path.relative_to(r.path)) if spec.agent.path.is_relative_to(r.path)
-                        else _shown(spec.agent.path)})
+                        "model": _model_file(spec.agent.path, r.path)})
         specs.append(spec)
     if runs and not specs:
         message = f"no usable training-seed run in {_shown(folder)} ({len(runs)} folder(s), none loadable)"
     return specs, records, unusable, message
+
+
+def _model_file(model: Path, run: Path) -> str:
+    """The file an agent was loaded from, relative to its run folder where it is inside it."""
+    try:
+        return str(Path(model).resolve().relative_to(Path(run).resolve()))
+    except ValueError:
+        return _shown(model)
 
 
 def _num(v):

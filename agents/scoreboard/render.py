@@ -400,6 +400,13 @@ def plot_traces(path: Path, curves: dict, picks: dict[float, list[tuple[str, str
     from drill_env.params import RAD_S_TO_RPM
 
     wobs = sorted(picks)
+    if not wobs:  # no episode at all: an empty figure says so
+        fig, ax = plt.subplots(figsize=(6, 2))
+        ax.text(0.5, 0.5, "no episodes", ha="center", va="center")
+        ax.set_axis_off()
+        fig.savefig(path, dpi=110)
+        plt.close(fig)
+        return
     fig, axes = plt.subplots(1, len(wobs), figsize=(4.2 * len(wobs), 3.4), squeeze=False, sharey=True)
     for ax, w in zip(axes[0], wobs, strict=True):
         for name, label in picks[w]:
