@@ -6,6 +6,8 @@ from __future__ import annotations
 import csv
 import json
 import shutil
+import subprocess
+import sys
 from pathlib import Path
 
 import numpy as np
@@ -25,8 +27,9 @@ QUICK_T_END = 10.0
 @pytest.fixture(scope="module")
 def quick_board(tmp_path_factory):
     """One quick scoreboard (pi + the shipped CMA-ES agent, 3 rig episodes per WOB, 10 s) with a seed-runs
-    folder of two CMA-ES "runs" (a run folder's best_policy.json and a shipped folder's policy.json, one
-    with timing.json) and one unusable run."""
+    folder of three CMA-ES runs (the shipped policy as a run folder's best_policy.json with a timing.json and
+    as a shipped folder's policy.json without one, and a real one-generation train.py run), one unusable run
+    and a folder that is not a seed run."""
     tmp = tmp_path_factory.mktemp("scoreboard")
     runs = tmp / "runs"
     (runs / "cmaes_seed0").mkdir(parents=True)
@@ -36,6 +39,9 @@ def quick_board(tmp_path_factory):
         json.dumps({"algo": "cmaes", "seed": 0, "wall_s": 321.5, "env_steps": 4800}))
     (runs / "cmaes_seed1").mkdir()
     shutil.copy(CMAES / "policy.json", runs / "cmaes_seed1" / "policy.json")
+    subprocess.run([sys.executable, str(ROOT / "train.py"), "--algo", "cmaes", "--generations", "1", "--params",
+                    "popsize=4", "--env-kwargs", "t_end=2", "--run-dir", str(runs / "cmaes_seed2")],
+                   check=True, capture_output=True, cwd=ROOT)  # a real (tiny) run folder with its timing.json
     (runs / "sac_seed0").mkdir()  # no model yet: listed as not evaluated, not an error
     (runs / "notes").mkdir()  # not <algo>_seed<k>: ignored
     out = tmp / "out"
@@ -77,21 +83,38 @@ def test_end_to_end_outputs(quick_board):
 
 
 def test_seed_spread(quick_board):
-    _, board = quick_board
+    import scipy.stats
+
+    out, board = quick_board
     seeds = board["seeds"]
     assert [u["folder"] for u in seeds["unusable"]] == ["sac_seed0"]
     (algo,) = seeds["algos"]
-    assert algo["algo"] == "cmaes" and algo["n_seeds"] == 2
-    assert [r["seed"] for r in algo["runs"]] == [0, 1]
-    assert algo["runs"][0]["wall_s"] == 321.5 and algo["runs"][0]["env_steps"] == 4800
-    assert algo["runs"][1]["wall_s"] is None
-    # both seeds hold the shipped policy: the same J as the agent in (a), and a zero spread
+    assert algo["algo"] == "cmaes" and algo["n_seeds"] == 3
+    runs = algo["runs"]
+    assert [r["seed"] for r in runs] == [0, 1, 2]
+    assert [r["model"] for r in runs] == ["best_policy.json", "policy.json", "best_policy.json"]
+    assert runs[0]["wall_s"] == 321.5 and runs[0]["env_steps"] == 4800
+    assert runs[1]["wall_s"] is None and runs[1]["env_steps"] is None
+    timing = json.loads((Path(seeds["dir"]) / "cmaes_seed2" / "timing.json").read_text())  # train.py's
+    assert runs[2]["wall_s"] == timing["wall_s"] and runs[2]["env_steps"] == timing["env_steps"] > 0
+    # seeds 0 and 1 hold the shipped policy: the same J as the agent in (a)
     v0 = {(r["policy"], r["wob_kn"]): r["J"] for r in board["v0"]["rows"]}
-    for run in algo["runs"]:
+    for run in runs[:2]:
         assert run["J"] == [v0[("cmaes_v0", w)] for w in board["wobs"]]
-    for p, w in zip(algo["per_wob"], board["wobs"], strict=True):
-        assert p["iqm"]["value"] == pytest.approx(v0[("cmaes_v0", w)], abs=1e-15)
-        assert p["std"] == 0.0
+    m = np.array([r["J"] for r in runs])  # (seeds, WOBs)
+    assert not np.allclose(m[2], m[0])
+    best = {b["wob_kn"]: b["J"] for b in board["v0"]["best_baseline"]}
+    for j, (p, w) in enumerate(zip(algo["per_wob"], board["wobs"], strict=True)):
+        assert p["iqm"]["value"] == pytest.approx(scipy.stats.trim_mean(m[:, j], 0.25), rel=1e-12)
+        assert p["iqm"]["lo"] <= p["iqm"]["value"] <= p["iqm"]["hi"]
+        assert p["mean"] == pytest.approx(m[:, j].mean(), rel=1e-12)
+        assert p["std"] == pytest.approx(m[:, j].std(ddof=1), rel=1e-12)
+        assert p["J_ratio"] == pytest.approx(p["iqm"]["value"] / best[w], rel=1e-12)
+    o = algo["overall"]
+    assert o["iqm"]["value"] == pytest.approx(scipy.stats.trim_mean(m, 0.25, axis=None), rel=1e-12)
+    assert o["std"] == pytest.approx(m.mean(axis=1).std(ddof=1), rel=1e-12)
+    md = (out / "scoreboard.md").read_text()
+    assert "| `cmaes_seed1` | 1 |" in md and "| n/a | n/a |" in md
 
 
 def test_j_equals_agents_evaluation(quick_board):
@@ -178,6 +201,7 @@ def test_labels_and_seed_folders(tmp_path):
         (["--rig-episodes", "0"], "--rig-episodes = 0 is out of range; allowed: integer >= 1"),
         (["--bootstrap-reps", "0"], "--bootstrap-reps = 0 is out of range; allowed: integer >= 1"),
         (["--agents", "no/such/agent"], "--agents: no such model file or run folder 'no/such/agent'"),
+        (["--baselines", "--agents"], "nothing to compare: --baselines and --agents are both empty"),
     ],
 )
 def test_bad_input_is_one_line(argv, expected, tmp_path, capsys):
