@@ -2,7 +2,9 @@
 ``evaluate.py``): the paper's four WOBs on DrillString-v0, the rig's nominal scenario at each of them, and
 the rig's randomized episodes around each one. The randomized episodes run side by side on the env's native
 vector env (:func:`agents.episodes.run_episodes_vec`, one batched ``predict`` per tick), each sub-env reset
-with the seed the single env would get: the same episodes, ~5x faster than one ``gym.make`` at a time.
+with the seed the single env would get, ~5x faster than one ``gym.make`` at a time: the same episodes, bitwise
+for the baselines and the direct-search policies; an SB3 agent's J differs by ~1e-8 (torch computes a batch
+of rows in float32 a little differently from one row).
 """
 
 from __future__ import annotations
