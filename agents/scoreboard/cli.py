@@ -61,7 +61,8 @@ Writes to --out: scoreboard.md (the report), scoreboard.json (every number), sco
 J_v0.png, J_rig.png, bit_rpm_v0.png, bit_rpm_rig.png, as one set. Agents are labelled warm-started (their
 config.yml's warm_started, else their README) and by the env they were trained on (config.yml env_id, or a
 folder name ending in _rig). The tuned baselines are tuned (or read from their cache) for each scenario
-first; a new horizon (--quick) means a new tuning. Default run: ~10 min on 2 cores."""
+first; a new horizon (--quick) means a new tuning. The default run took 4 min on the 2-core machine
+with a training job beside it (the 400 randomized episodes per policy run batched on the native vector env)."""
 
 
 def build_parser(prog: str = PROG) -> OneLineErrorParser:
