@@ -162,9 +162,7 @@ def validate(cfg: dict[str, Any]) -> None:
     s = cfg["sigma0"]
     if isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s) and s > 0):
         raise CLIError(f"sigma0 = {s!r} is out of range; allowed: number > 0")
-    if cfg["init"] not in INITS and policy_file(cfg["init"]) is None:
-        raise CLIError(f"init = {cfg['init']!r} is not allowed; allowed: {', '.join(INITS)}, or a direct policy "
-                       "(policy .json, cmaes run folder or shipped folder) of the same policy config")
+    _check_init(cfg["init"])
     pen = cfg["penalties"] or {}
     if not isinstance(pen, dict) or set(pen) - set(PENALTY_KEYS):
         raise CLIError(f"penalties = {pen!r}: allowed keys {', '.join(PENALTY_KEYS)}")
@@ -577,10 +575,45 @@ def save_checkpoint(run: RunPaths, snapshot: bytes, generation: int, keep: int) 
     return path
 
 
+def init_sources(init: str) -> dict[str, str] | None:
+    """``torque=SRC,wob=SRC`` (each action's row of Theta from its own source) as {action: SRC}; None for a
+    single source."""
+    if "=" not in str(init):
+        return None
+    out = {}
+    for part in str(init).split(","):
+        k, _, v = part.partition("=")
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _check_init(init: str) -> None:
+    srcs = init_sources(init)
+    for src in (srcs.values() if srcs else [init]):
+        if src not in INITS and policy_file(src) is None:
+            raise CLIError(f"init = {init!r} is not allowed; allowed: {', '.join(INITS)}, a direct policy (policy "
+                           ".json, cmaes run folder or shipped folder) of the same policy config, or "
+                           "torque=SRC,wob=SRC (each action's row from one of those)")
+    if srcs and set(srcs) - set(("torque", "wob")):
+        raise CLIError(f"init = {init!r}: per-action sources are named torque= and wob=")
+
+
 def start_params(pcfg: PolicyConfig, init: str, seed: int) -> np.ndarray:
     """Generation 0's mean: :func:`agents.direct_policy.initial_params` for zero / pi / dynwob, else the
     parameters of the direct policy at path ``init`` (a warm start from an earlier search), whose policy
-    config must equal the run's."""
+    config must equal the run's; ``torque=SRC,wob=SRC`` takes each action's row of Theta from its own source
+    (linear policies; e.g. an earlier search's torque law with the paper's dynamic-WOB law)."""
+    srcs = init_sources(init)
+    if srcs is not None:
+        if pcfg.policy_class != "linear":
+            raise CLIError(f"init = {init!r}: per-action sources need policy class linear")
+        rows = start_params(pcfg, "zero", seed).reshape(pcfg.n_actions, -1)
+        for a, src in srcs.items():
+            if a not in pcfg.actions:
+                raise CLIError(f"init = {init!r}: the policy has no {a} action (policy.actions {list(pcfg.actions)})")
+            i = list(pcfg.actions).index(a)
+            rows[i] = start_params(pcfg, src, seed).reshape(pcfg.n_actions, -1)[i]
+        return rows.reshape(-1)
     if init in INITS:
         return initial_params(pcfg, init, seed=seed)
     f = policy_file(init)
@@ -868,7 +901,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--init", metavar="{zero,pi,dynwob,PATH}",
                    help="starting policy: zero (from scratch), pi (paper Table 3 PI, warm start), dynwob (paper "
                    "section 4.3, warm start) or PATH of a direct policy with the same policy config (warm start "
-                   "from an earlier search); default: the YAML's")
+                   "from an earlier search); torque=SRC,wob=SRC takes each action's law from one of those "
+                   "(linear policies); default: the YAML's")
     p.add_argument("--checkpoint-every", type=int, metavar="K", help="generations between checkpoints")
     p.add_argument("--max-minutes", type=float, metavar="M", help="stop (with a checkpoint) after M minutes")
     p.add_argument("--backend", choices=BACKENDS, default="local", help="where a generation is evaluated")

@@ -110,6 +110,14 @@ def test_warm_start_from_a_policy_file(tmp_path):
     other = PolicyConfig.from_dict({**cfg.to_dict(), "speed_lags_s": [1.0]})
     with pytest.raises(CLIError, match="policy config differs"):
         start_params(other, str(tmp_path / "p.json"), seed=0)
+    # each action's law from its own source: the file's torque row, the paper's dynamic-WOB row
+    mixed = start_params(cfg, f"torque={tmp_path / 'p.json'},wob=dynwob", seed=0).reshape(cfg.n_actions, -1)
+    np.testing.assert_array_equal(mixed[0], x.reshape(cfg.n_actions, -1)[0])
+    np.testing.assert_array_equal(mixed[1], initial_params(cfg, "dynwob").reshape(cfg.n_actions, -1)[1])
+    with pytest.raises(CLIError, match="torque= and wob="):
+        from agents.cmaes import _check_init
+
+        _check_init("speed=pi")
 
 
 @pytest.mark.parametrize("init", ["pi", "dynwob"])
