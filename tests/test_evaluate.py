@@ -176,14 +176,23 @@ def test_cli_bad_policy_no_traceback(tmp_path):
     assert "Traceback" not in p.stderr and len(p.stderr.strip().splitlines()) == 1, p.stderr
 
 
-def test_shipped_sac_beats_half_the_figure6_pi(tmp_path):
-    """The shipped agent (agents/pretrained/sac) at 120 kN / 100 rpm: J at most half the Figure 6 PI's."""
-    shipped = ROOT / "agents" / "pretrained" / "sac"
+@pytest.mark.parametrize("name, env_id", [("sac", "DrillString-v0"), ("sac_rig", "DrillStringRig-v0")])
+def test_shipped_sac_reproduces_its_selection_J_and_beats_half_the_figure6_pi(name, env_id, tmp_path):
+    """The shipped agent (agents/pretrained/sac), at 120 and 160 kN / 100 rpm through evaluate.py, scores the J
+    its training run recorded when it kept this model (best.json; the run evaluated on the native vector env,
+    so torch's batched forward pass may differ in the last bits), and at most half the Figure 6 PI's J."""
+    import json
+
+    shipped = ROOT / "agents" / "pretrained" / name
     if not (shipped / "model.zip").is_file():
         pytest.skip("no shipped model")
+    best = json.loads((shipped / "best.json").read_text())
     out = tmp_path / "ev"
-    assert evaluate.main(["--policy", "fig6", str(shipped), "--wob-kn", "120", "--no-plots", "--out", str(out)]) == 0
-    by = {r["policy"]: r for r in read_rows(out / "results.csv")}
-    assert float(by["fig6"]["J"]) > 0.75
-    assert float(by["sac"]["J"]) <= 0.5 * float(by["fig6"]["J"])
-    assert float(by["sac"]["control_dt"]) == pytest.approx(0.1)  # its training tick, from its config.yml
+    assert evaluate.main(["--env", env_id, "--policy", "fig6", str(shipped), "--wob-kn", "120", "160",
+                          "--no-plots", "--out", str(out)]) == 0
+    rows = read_rows(out / "results.csv")
+    for wob in (120.0, 160.0):
+        by = {r["policy"]: r for r in rows if float(r["wob_kn"]) == wob}
+        assert float(by[name]["J"]) == pytest.approx(best[f"J_{wob:g}kN"], abs=1e-6)
+        assert float(by[name]["J"]) <= 0.5 * float(by["fig6"]["J"])
+        assert float(by[name]["control_dt"]) == pytest.approx(0.1)  # its training tick, from its config.yml

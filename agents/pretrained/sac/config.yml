@@ -2,7 +2,7 @@ algo: sac
 env_id: DrillString-v0
 seed: 0
 hyperparams_file: agents/hyperparams/sac.yml
-n_timesteps: 600000
+n_timesteps: 300000
 policy: MlpPolicy
 n_envs: 8
 normalize:
@@ -15,6 +15,9 @@ env_kwargs:
     wob_kn:
     - 100
     - 160
+    rpm:
+    - 80
+    - 120
 eval_freq: 20000
 eval_wob_kn:
 - 100
@@ -22,6 +25,12 @@ eval_wob_kn:
 - 140
 - 160
 checkpoint_freq: 100000
+obs_history:
+  lags_s:
+  - 0.5
+  - 1.0
+  - 1.5
+  - 2.0
 warmup:
   kp:
   - 0
@@ -43,3 +52,6 @@ hyperparameters:
   ent_coef: auto_0.1
   policy_kwargs: dict(net_arch=dict(pi=[], qf=[64, 64]))
 eval_env_kwargs: {}
+eval_episodes: 1
+n_eval_envs: 1
+vec_env: native
