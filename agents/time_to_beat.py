@@ -48,6 +48,8 @@ class Progress:
     env_steps: list[int]
     J: dict[float, list[float]]
     source: str
+    env_id: str = "DrillString-v0"
+    warm_started: bool = False
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:
@@ -58,6 +60,18 @@ def _read_csv(path: Path) -> list[dict[str, str]]:
 def read_progress(run: Path, wobs=PAPER_WOBS, rpm: float = 100.0) -> Progress:
     """The run's records (see the module docstring); ValueError if the folder has none."""
     run = Path(run)
+    meta = {}
+    if (run / "config.yml").is_file():
+        import yaml
+
+        meta = yaml.safe_load((run / "config.yml").read_text()) or {}
+    env_id, warm = str(meta.get("env_id", "DrillString-v0")), bool(meta.get("warm_started", False))
+    p = _read_progress(run, wobs, rpm, meta)
+    p.env_id, p.warm_started = env_id, warm
+    return p
+
+
+def _read_progress(run: Path, wobs, rpm: float, meta: dict) -> Progress:
     if (run / "progress.csv").is_file():  # direct search
         rows = _read_csv(run / "progress.csv")
         key = {w: f"J_best_{w:g}kN_{rpm:g}rpm" for w in wobs}
@@ -66,12 +80,7 @@ def read_progress(run: Path, wobs=PAPER_WOBS, rpm: float = 100.0) -> Progress:
                              "record)")
         return Progress("cmaes", [float(r["wall_s"]) for r in rows], [int(float(r["env_steps"])) for r in rows],
                         {w: [float(r[key[w]]) for r in rows] for w in wobs}, "progress.csv")
-    algo = "sb3"
-    cfg = run / "config.yml"
-    if cfg.is_file():
-        import yaml
-
-        algo = str((yaml.safe_load(cfg.read_text()) or {}).get("algo", algo))
+    algo = str(meta.get("algo", "sb3"))
     if (run / "eval_progress.csv").is_file():
         rows = _read_csv(run / "eval_progress.csv")
         return Progress(algo, [float(r["train_wall_s"]) for r in rows], [int(r["num_timesteps"]) for r in rows],

@@ -159,12 +159,19 @@ def time_to_beat(runs: list[str], bare_rows: int) -> int:
     print(f"bare make_vec({bare_rows}): {bare:,.0f} env-steps/s")
     print("| run | algo | records | first beats all four at | env steps | wall s | best worst-ratio J/target |")
     print("|---|---|---:|---|---:|---:|---:|")
+    notes = []
     for run in runs:
         try:
             pr = read_progress(Path(run))
         except (ValueError, OSError, KeyError) as exc:
             print(f"| {run} | - | - | unreadable: {exc} | | | |")
             continue
+        if pr.env_id != "DrillString-v0":
+            print(f"| {run} | {pr.algo} | {len(pr.wall_s)} | n/a: trained on {pr.env_id} | | | |")
+            continue
+        if pr.warm_started:
+            notes.append(f"{run} is warm-started (its generation 0 is an earlier policy): its time to beat does "
+                         "not measure learning from scratch")
         hit = first_beat(pr, targets)
         where = "never" if hit is None else f"record {hit[2] + 1}"
         wall = "-" if hit is None else f"{hit[0]:.0f}"
@@ -180,6 +187,10 @@ def time_to_beat(runs: list[str], bare_rows: int) -> int:
             rate = pr.env_steps[-1] / max(pr.wall_s[-1], 1e-9)
             print(f"    {pr.env_steps[-1]:,} env steps in {pr.wall_s[-1]:.0f} s: {rate:,.0f} env-steps/s "
                   f"during training ({pr.source})")
+    for n in notes:
+        print(f"note: {n}")
+    print("note: the bare rate is measured now, the training rates when the runs ran; on a shared machine compare "
+          "them only when both were quiet (benchmarks/bench_cmaes.py times both in one run)")
     return 0
 
 
