@@ -3,7 +3,6 @@ of their period, and a clean stop on Ctrl-C / SIGTERM."""
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import signal
@@ -14,7 +13,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.episodes import episode_metrics, run_episode, run_episodes_vec
-from agents.rundir import RunPaths, save_checkpoint, save_model
+from agents.rundir import RunPaths, append_csv_row, save_checkpoint, save_model
 from drill_env.cli import StopFlag, atomic_output
 from drill_env.metrics import METRIC_NAMES
 
@@ -111,13 +110,7 @@ class PaperEvalCallback(BaseCallback):
         row = {"num_timesteps": int(self.num_timesteps),
                "train_wall_s": self._wall_before + time.perf_counter() - getattr(self, "_t0", time.perf_counter()),
                "J": m["J"], **{f"J_{w:g}kN": m[f"J_{w:g}kN"] for w in self.wob_kn}}
-        path = self.run.root / EVAL_PROGRESS_FILE
-        new = not path.is_file()
-        with open(path, "a", newline="") as fh:
-            wr = csv.DictWriter(fh, fieldnames=list(row))
-            if new:
-                wr.writeheader()
-            wr.writerow(row)
+        append_csv_row(self.run.root / EVAL_PROGRESS_FILE, row)
 
     def _load_history(self, upto: int) -> None:
         """Evaluations of earlier sessions of this run, up to step ``upto`` (later ones were of training lost

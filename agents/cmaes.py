@@ -74,10 +74,11 @@ from agents.direct_policy import (
     PolicyConfig,
     act,
     initial_params,
+    load_policy_file,
     new_history,
     policy_file,
 )
-from agents.rundir import RunPaths, command_line, write_timing
+from agents.rundir import RunPaths, append_csv_row, command_line, write_timing
 from drill_env import ENV_ID
 from drill_env.cli import EXIT_INTERRUPTED, CLIError, OneLineErrorParser, StopFlag, guarded_main
 
@@ -616,13 +617,7 @@ def start_params(pcfg: PolicyConfig, init: str, seed: int) -> np.ndarray:
         return rows.reshape(-1)
     if init in INITS:
         return initial_params(pcfg, init, seed=seed)
-    f = policy_file(init)
-    if f is None:
-        raise CLIError(f"init = {init!r}: no direct policy there")
-    try:
-        pol = DirectPolicy.load(f)
-    except ValueError as exc:
-        raise CLIError(str(exc)) from None
+    pol = load_policy_file(init)
     if pol.config.to_dict() != pcfg.to_dict():
         raise CLIError(f"init = {init!r}: its policy config differs from the run's (policy: in the YAML); "
                        "a warm start needs the same features, schedule and class")
@@ -745,13 +740,7 @@ class Trainer:
                 w.add_scalar(("time/" if k in ("wall_s", "gen_wall_s", "env_steps", "env_steps_per_s") else "train/")
                              + k, v, g)
         w.flush()
-        path = self.run_paths.root / PROGRESS_FILE
-        new = not path.is_file()
-        with open(path, "a", newline="") as fh:
-            wr = csv.DictWriter(fh, fieldnames=list(row))
-            if new:
-                wr.writeheader()
-            wr.writerow(row)
+        append_csv_row(self.run_paths.root / PROGRESS_FILE, row)
         return row
 
     def _trim_progress(self) -> None:

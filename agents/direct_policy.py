@@ -598,17 +598,23 @@ def policy_file(path: str | Path) -> Path | None:
     return None
 
 
-def load_direct_agent(path: str | Path, name: str | None = None):
-    """A :class:`agents.loading.LoadedAgent` acting with the direct policy of ``path``; CLIError if unusable."""
+def load_policy_file(path: str | Path) -> DirectPolicy:
+    """The direct policy of ``path`` (:func:`policy_file`); CLIError if there is none or it is unusable."""
     from drill_env.cli import CLIError
 
     f = policy_file(path)
     if f is None:
         raise CLIError(f"{path}: no direct policy file ({RUN_POLICY_FILE} or {SHIPPED_POLICY_FILE})")
     try:
-        policy = DirectPolicy.load(f)
+        return DirectPolicy.load(f)
     except ValueError as exc:
         raise CLIError(str(exc)) from None
+
+
+def load_direct_agent(path: str | Path, name: str | None = None):
+    """A :class:`agents.loading.LoadedAgent` acting with the direct policy of ``path``; CLIError if unusable."""
+    policy = load_policy_file(path)
+    f = policy_file(path)
     path = Path(path)
     label = name or (path.stem if path.is_file() else path.name)
     agent = DirectAgent(label, policy, None, 10.0, 1e-8, policy.config.interface(), "cmaes", f)

@@ -93,6 +93,19 @@ class RunPaths:
         return self.root / "timing.json"
 
 
+def append_csv_row(path: Path, row: dict) -> None:
+    """Append ``row`` to the CSV file ``path`` (its header first when the file is new): a run's per-generation
+    or per-evaluation record."""
+    import csv
+
+    new = not path.is_file()
+    with open(path, "a", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=list(row))
+        if new:
+            wr.writeheader()
+        wr.writerow(row)
+
+
 def write_timing(run: RunPaths, algo: str, seed: int, wall_s: float, env_steps: int, add: bool = False,
                  **extra) -> None:
     """``timing.json``: the run's training wall time (s) and env steps, what the scoreboard reports; with
