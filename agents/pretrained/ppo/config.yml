@@ -1,0 +1,49 @@
+algo: ppo
+env_id: DrillString-v0
+seed: 0
+hyperparams_file: agents/hyperparams/ppo.yml
+n_timesteps: 500000
+policy: MlpPolicy
+n_envs: 8
+normalize:
+  norm_obs: true
+  norm_reward: true
+env_kwargs:
+  control_dt: 0.1
+  torque_max_knm: 16
+  randomize:
+    wob_kn:
+    - 100
+    - 160
+    rpm:
+    - 80
+    - 120
+eval_freq: 20000
+eval_wob_kn:
+- 100
+- 120
+- 140
+- 160
+checkpoint_freq: 100000
+obs_history:
+  lags_s:
+  - 0.5
+  - 1.0
+  - 1.5
+  - 2.0
+hyperparameters:
+  n_steps: 512
+  batch_size: 256
+  n_epochs: 10
+  learning_rate: 0.0003
+  gamma: 0.98
+  gae_lambda: 0.95
+  clip_range: 0.2
+  ent_coef: 0.0
+  use_sde: true
+  sde_sample_freq: 4
+  policy_kwargs: dict(log_std_init=-2, net_arch=[64, 64])
+eval_env_kwargs: {}
+eval_episodes: 1
+n_eval_envs: 1
+vec_env: native
