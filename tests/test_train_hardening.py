@@ -253,7 +253,8 @@ def test_env_kwargs_wob_wins_over_yaml_randomize(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "replaces the YAML's randomize wob_kn" in p.stdout
     env_kwargs = yaml.safe_load((run / "config.yml").read_text())["env_kwargs"]
-    assert env_kwargs["wob_kn"] == 140 and "randomize" not in env_kwargs  # ppo.yml randomized only wob_kn
+    # ppo.yml randomizes wob_kn and rpm: the explicit WOB drops only the WOB range
+    assert env_kwargs["wob_kn"] == 140 and env_kwargs["randomize"] == {"rpm": [80, 120]}
     # the envs really ran at 140 kN: the training env of the config
     from agents.envs import make_training_env
 
@@ -412,7 +413,7 @@ def test_saved_models_carry_their_settings(tmp_path):
     for name in ("model.zip", "best_model.zip"):
         meta = read_meta(run / name)
         assert meta["config"]["env_kwargs"]["control_dt"] == 0.1 and meta["config"]["algo"] == "ppo"
-        assert len(meta["obs_rms"]["mean"]) == 9
+        assert len(meta["obs_rms"]["mean"]) == 9 * (1 + 4)  # 9 channels and their 4 lags (obs_history)
 
 
 # ---------------------------------------------------------------------------------------------------

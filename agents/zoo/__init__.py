@@ -7,8 +7,9 @@ rl-zoo reads ``hyperparams`` from the module named by ``-conf``: here, the secti
 ``agents/hyperparams/<algo>.yml`` keyed by env id, flattened as zoo expects (the algorithm's
 hyperparameters beside ``n_timesteps``, ``policy``, ``n_envs``, ``normalize`` and ``env_kwargs``). What only
 ``train.py`` does is left out: the paper-scenario evaluation (``eval_freq``, ``eval_wob_kn``), the
-checkpoint period, the vectorization and SAC's PI warm-up (``warmup``; under zoo, SAC warms up with
-uniform random actions, which agents/warmup.py explains is much worse here). Without ``-conf``, zoo falls
+checkpoint period, the vectorization, the observation history (``obs_history``, :mod:`agents.obs_history`;
+zoo's own ``frame_stack`` stacks consecutive frames, not lags of 0.5-2 s) and SAC's PI warm-up (``warmup``;
+under zoo, SAC warms up with uniform random actions, which agents/warmup.py explains is much worse here). Without ``-conf``, zoo falls
 back to its ``default`` section, which trains too.
 """
 
@@ -18,7 +19,7 @@ from typing import Any
 
 #: Keys of our YAML sections that rl-zoo does not know (train.py's own).
 TRAIN_PY_ONLY = ("eval_env_kwargs", "eval_freq", "eval_wob_kn", "eval_episodes", "n_eval_envs", "checkpoint_freq",
-                 "warmup", "vec_env")
+                 "warmup", "vec_env", "obs_history")
 
 
 def zoo_hyperparams(algo: str) -> dict[str, dict[str, Any]]:
