@@ -275,13 +275,17 @@ def test_ray_backend_equals_local():
     assert np.array_equal(local.J, remote.J) and remote.env_steps == local.env_steps
 
 
-def test_shipped_policy_reproduces_its_training_J():
-    """agents/pretrained/cmaes_v0 loads like any agent and scores, in gymnasium.make, the J its search recorded
-    at 120 kN, 100 rpm (bitwise: the batched evaluation is the single env's)."""
-    shipped = ROOT / "agents" / "pretrained" / "cmaes_v0"
+@pytest.mark.parametrize("name, init", [("cmaes_v0", "dynwob"),
+                                        ("cmaes_v0_rop", "torque=agents/pretrained/cmaes_v0,wob=dynwob")])
+def test_shipped_policy_reproduces_its_training_J(name, init):
+    """A shipped v0 direct policy loads like any agent and scores, in gymnasium.make, the J its search recorded
+    at 120 and 160 kN, 100 rpm (bitwise: the batched evaluation is the single env's; v0 has no noise, so the
+    reset seed does not matter)."""
+    shipped = ROOT / "agents" / "pretrained" / name
     agent = load_agent(shipped)
     meta = agent.model.meta
-    assert agent.algo == "cmaes" and meta["warm_started"] is True and meta["init"] == "dynwob"
-    env = gym.make("DrillString-v0", wob_kn=120.0, rpm=100.0, **agent.env_kwargs)
-    assert episode_j(env, agent, seed=0) == meta["train_J"]["120kN_100rpm"]
-    env.close()
+    assert agent.algo == "cmaes" and meta["warm_started"] is True and meta["init"] == init
+    for wob in (120.0, 160.0):
+        env = gym.make("DrillString-v0", wob_kn=wob, rpm=100.0, **agent.env_kwargs)
+        assert episode_j(env, agent, seed=0) == meta["train_J"][f"{wob:g}kN_100rpm"]
+        env.close()
