@@ -170,7 +170,7 @@ def time_to_beat(runs: list[str], bare_rows: int) -> int:
             print(f"| {run} | {pr.algo} | {len(pr.wall_s)} | n/a: trained on {pr.env_id} | | | |")
             continue
         if pr.warm_started:
-            notes.append(f"{run} is warm-started (its generation 0 is an earlier policy): its time to beat does "
+            notes.append(f"{run} is warm-started (its start is a baseline or an earlier policy): its time to beat does "
                          "not measure learning from scratch")
         hit = first_beat(pr, targets)
         where = "never" if hit is None else f"record {hit[2] + 1}"
