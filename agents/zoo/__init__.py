@@ -9,8 +9,8 @@ hyperparameters beside ``n_timesteps``, ``policy``, ``n_envs``, ``normalize`` an
 ``train.py`` does is left out: the paper-scenario evaluation (``eval_freq``, ``eval_wob_kn``), the
 checkpoint period, the vectorization, the observation history (``obs_history``, :mod:`agents.obs_history`;
 zoo's own ``frame_stack`` stacks consecutive frames, not lags of 0.5-2 s) and SAC's PI warm-up (``warmup``;
-under zoo, SAC warms up with uniform random actions, which agents/warmup.py explains is much worse here). Without ``-conf``, zoo falls
-back to its ``default`` section, which trains too.
+under zoo, SAC warms up with uniform random actions, which agents/warmup.py explains is much worse here).
+Without ``-conf``, zoo falls back to its ``default`` section, which trains too.
 """
 
 from __future__ import annotations
