@@ -8,7 +8,7 @@ TORCH   := torch==2.13.0
 .PHONY: help venv demo test test-fast lint bench mutants scoreboard clean
 
 help:
-	@echo "make demo       set up .venv, reproduce the paper's cases, compare the shipped SAC agent (results/)"
+	@echo "make demo       set up .venv, reproduce the paper's cases, compare every policy with the shipped v0 agents (results/)"
 	@echo "make test       set up .venv, then lint and run the full test suite"
 	@echo "make test-fast  tests without the slow reference-integrator checks"
 	@echo "make bench      speed benchmarks (fast kernel vs reference, env throughput, sweeps)"
@@ -26,7 +26,7 @@ venv: $(STAMP)
 
 demo: $(STAMP)
 	$(PY) -m drill_env.demo --out results
-	$(PY) evaluate.py --policy fig6 pi dynwob pi-tuned dynwob-tuned softspeed ztorque agents/pretrained/sac agents/pretrained/cmaes_v0 --out results/eval_demo --report results/report.md
+	$(PY) evaluate.py --policy fig6 pi dynwob pi-tuned dynwob-tuned softspeed ztorque agents/pretrained/sac agents/pretrained/sac_rop agents/pretrained/cmaes_v0 agents/pretrained/cmaes_v0_rop --out results/eval_demo --report results/report.md
 	@echo "main job done: results/paper_cases.md, results/figure6.png, results/report.md"
 
 lint: $(STAMP)
