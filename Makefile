@@ -13,7 +13,7 @@ help:
 	@echo "make test-fast  tests without the slow reference-integrator checks"
 	@echo "make bench      speed benchmarks (fast kernel vs reference, env throughput, sweeps)"
 	@echo "make mutants    planted-bug mutation testing of the physics, metrics and baselines (minutes)"
-	@echo "make scoreboard every shipped agent against every baseline: results/scoreboard/scoreboard.md (~4 min)"
+	@echo "make scoreboard every shipped agent against every baseline: results/scoreboard/scoreboard.md (~7 min)"
 
 $(STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
