@@ -64,24 +64,10 @@ def test_batched_evaluation_equals_each_candidate_alone_bitwise(policy, init):
             env.close()
 
 
-def test_fitness_J_is_the_J_evaluate_reports():
-    """The trainer's J (from reward_deviation, trapezoidal end correction) = drill_env.metrics' J of the episode."""
-    cfg = PolicyConfig()
-    params = candidates(cfg, "dynwob", n=2)
-    res = BatchEvaluator(EvalSpec("DrillString-v0", {"t_end": 3.0}, SCENARIOS, cfg.to_dict(), {})).evaluate(
-        params, [0, 1])
-    for c in range(2):
-        for s, (wob, rpm) in enumerate(SCENARIOS):
-            env = gym.make("DrillString-v0", wob_kn=wob, rpm=rpm, t_end=3.0)
-            traj = run_episode(env, DirectPolicy(cfg, params[c]), seed=s)
-            m = episode_metrics(traj, env.unwrapped.omega_ref, env.unwrapped.wob_ref)
-            assert res.J[c, s] == pytest.approx(m["J"], rel=1e-12, abs=1e-14)
-            env.close()
-
-
-def test_rop_penalty_is_the_shortfall_below_the_floor():
-    """The trainer's ROP ratio (rectangle rule) is drill_env.metrics' (trapezoid) of the same episode to the
-    end-point term, and the penalty is weight x max(0, floor - ROP)."""
+def test_fitness_J_and_rop_are_what_evaluate_reports():
+    """The trainer's J (from reward_deviation, trapezoidal end correction) = drill_env.metrics' J of the episode;
+    its ROP ratio (rectangle rule) = metrics' (trapezoid) to the end-point term; the ROP penalty is weight x
+    max(0, floor - ROP)."""
     cfg = PolicyConfig()
     params = candidates(cfg, "dynwob", n=2)
     pen = {"rop_shortfall": 3.0, "rop_floor": 0.99}
@@ -92,6 +78,7 @@ def test_rop_penalty_is_the_shortfall_below_the_floor():
             env = gym.make("DrillString-v0", wob_kn=wob, rpm=rpm, t_end=3.0)
             traj = run_episode(env, DirectPolicy(cfg, params[c]), seed=s)
             m = episode_metrics(traj, env.unwrapped.omega_ref, env.unwrapped.wob_ref)
+            assert res.J[c, s] == pytest.approx(m["J"], rel=1e-12, abs=1e-14)
             assert res.rop[c, s] == pytest.approx(m["rop_ratio"], abs=2e-3)
             assert res.penalty[c, s] == pytest.approx(3.0 * max(0.0, 0.99 - res.rop[c, s]), abs=1e-15)
             env.close()
