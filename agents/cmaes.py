@@ -333,15 +333,14 @@ class BatchEvaluator:
         e0 = np.zeros(n)
         ref_power = np.zeros(n)  # WOB_ref w_ref of each row
         obs = None
+        u = env.unwrapped if hasattr(env, "unwrapped") else env
         for s, (wob, rpm) in enumerate(self.spec.scenarios):
             mask = scen == s
             obs, info = env.reset(seed=seed_rows, options={"wob_kn": wob, "rpm": rpm, "reset_mask": mask})
-            uenv = env.unwrapped if hasattr(env, "unwrapped") else env
-            w_ref = uenv.omega_ref
+            w_ref = u.omega_ref
             e0[mask] = np.abs(info["omega_bit"][mask] - w_ref[mask]) / w_ref[mask]
-            ref_power[mask] = (uenv.wob_ref * w_ref)[mask]
+            ref_power[mask] = (u.wob_ref * w_ref)[mask]
         cfg = self.policy
-        u = env.unwrapped if hasattr(env, "unwrapped") else env
         n_ticks = int(u.max_episode_steps)
         hist = new_history(cfg, n)
         sum_e = np.zeros(n)
@@ -726,10 +725,10 @@ class Trainer:
             row[f"J_best_{w:g}kN"] = float(res.J[ib, sel].mean())
             if res.rop is not None:
                 row[f"rop_best_{w:g}kN"] = float(res.rop[ib, sel].mean())
-        for i, (ww, rr) in enumerate(self.scenarios):  # per scenario: what the time to beat the baselines reads
-            row[f"J_best_{_scenario_key(ww, rr)}"] = float(res.J[ib, i])
             if res.J.shape[0] > pop:
                 row[f"J_mean_policy_{w:g}kN"] = float(res.J[pop, sel].mean())
+        for i, (ww, rr) in enumerate(self.scenarios):  # per scenario: what the time to beat the baselines reads
+            row[f"J_best_{_scenario_key(ww, rr)}"] = float(res.J[ib, i])
         row["wall_s"] = self.state.wall_s
         row["gen_wall_s"] = wall
         row["env_steps"] = self.state.env_steps

@@ -42,6 +42,12 @@ def test_cmaes_progress_has_the_per_scenario_J_it_reads(tmp_path):
     g = best["generation"] - 1
     for w in (120.0, 160.0):
         assert p.J[w][g] == pytest.approx(best["train_J"][f"{w:g}kN_100rpm"], rel=1e-12)
+    # the per-WOB columns are there for every training WOB, not only the last
+    with open(run / "progress.csv", newline="") as fh:
+        header = next(csv.reader(fh))
+    for w in (120, 160):
+        for col in (f"J_best_{w}kN", f"rop_best_{w}kN", f"J_mean_policy_{w}kN"):
+            assert col in header, col
 
 
 def test_a_folder_without_records_is_a_clear_error(tmp_path):
