@@ -129,25 +129,6 @@ def _grad_steps(model) -> int:
     return n
 
 
-def bare_make_vec_rate(rows: int, ticks: int = 2000) -> float:
-    """env-steps/s of ``make_vec(rows)`` with a fixed action array (no policy), as bench_cmaes measures it."""
-    import gymnasium as gym
-    import numpy as np
-
-    import drill_env  # noqa: F401
-
-    env = gym.make_vec("DrillString-v0", num_envs=rows, vectorization_mode="vector_entry_point", t_end=100.0)
-    env.reset(seed=0)
-    a = np.zeros((rows, 2), dtype=np.float32)
-    env.step(a)
-    t0 = time.perf_counter()
-    for _ in range(ticks):
-        env.step(a)
-    rate = rows * ticks / (time.perf_counter() - t0)
-    env.close()
-    return rate
-
-
 def time_to_beat(runs: list[str], bare_rows: int) -> int:
     from agents.time_to_beat import PAPER_WOBS, best_baseline_j, best_ratio, first_beat, read_progress
 
@@ -155,7 +136,9 @@ def time_to_beat(runs: list[str], bare_rows: int) -> int:
     targets = {w: best[w][1] for w in PAPER_WOBS}
     print("best classical baseline (DrillString-v0, eq. 6, 100 rpm): "
           + ", ".join(f"{w:g} kN {best[w][0]} {100 * best[w][1]:.2f} %" for w in PAPER_WOBS))
-    bare = bare_make_vec_rate(bare_rows)
+    from bench_cmaes import bare_rate  # the one bare make_vec timing (this script's folder is on sys.path)
+
+    bare = bare_rate(bare_rows, t_end=20.0)
     print(f"bare make_vec({bare_rows}): {bare:,.0f} env-steps/s")
     print("| run | algo | records | first beats all four at | env steps | wall s | best worst-ratio J/target |")
     print("|---|---|---:|---|---:|---:|---:|")
