@@ -20,8 +20,11 @@ import math
 from dataclasses import dataclass
 from pathlib import Path
 
-PAPER_WOBS = (100.0, 120.0, 140.0, 160.0)
-CLASSICAL = ("pi", "dynwob", "pi-tuned", "dynwob-tuned", "softspeed", "ztorque")
+from baselines.registry import BASELINES
+from drill_env.paper import TABLE3_WOBS_KN as PAPER_WOBS
+
+#: every classical baseline of the registry (paper, tuned, industrial)
+CLASSICAL = tuple(BASELINES)
 
 
 def best_baseline_j(wobs=PAPER_WOBS, rpm: float = 100.0, t_end: float = 100.0,

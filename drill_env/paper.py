@@ -49,7 +49,10 @@ PAPER_CASES: tuple[PaperCase, ...] = (
     PaperCase(160.0, 550.0, 175.0, 2.0, 0.256, "Sec. 4.3 / Fig. 15, 160 kN, Kw 2.0"),
 )
 
+#: Table 3's target WOBs (kN): the four paper WOBs every comparison table reports.
+TABLE3_WOBS_KN: tuple[float, ...] = tuple(c.wob_kn for c in PAPER_CASES if c.kw_kns == 0.0)
+
 #: Section 4.3: the dynamic-WOB gain K_w (kN s/rad) chosen for each target WOB (kN).
 PAPER_KW_KNS: dict[float, float] = {80.0: 1.0, 100.0: 1.2, 120.0: 1.4, 140.0: 1.7, 160.0: 2.0}
 
-__all__ = ["PaperCase", "PAPER_CASES", "PAPER_KW_KNS"]
+__all__ = ["PaperCase", "PAPER_CASES", "PAPER_KW_KNS", "TABLE3_WOBS_KN"]

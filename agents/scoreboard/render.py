@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.evaluation import DRAWN_COLUMNS
 from agents.report import BASELINE_KINDS, law_name, md_link
 from drill_env.metrics import METRIC_NAMES
 
@@ -25,7 +26,7 @@ AGENT_COLUMNS = (
     ("max_wob_rate_kn_s", "peak \\|dWOB/dt\\| (kN/s)", "{:.0f}"),
 )
 CSV_COLUMNS = ("section", "env_id", "policy", "wob_kn", "rpm", "episode", "seed", *METRIC_NAMES, "control_dt",
-               "terminated", "drawn_wob_kn", "drawn_rpm", "drawn_initial_rpm", "scale_a1", "scale_a2", "scale_beta")
+               "terminated", *DRAWN_COLUMNS)
 
 
 def _seeds(n: int) -> str:

@@ -18,9 +18,10 @@ import numpy as np
 from agents.episodes import episode_metrics, run_episodes_vec
 from agents.evaluation import CASE_KEYS, EvalPlan, PolicySpec, drawn_scenario, evaluate
 from drill_env import ENV_ID, RIG_ENV_ID
+from drill_env.paper import TABLE3_WOBS_KN
 
 #: The paper's WOB_ref values (kN), its omega_ref (rpm), horizon (s) and the one bit-rock law of every run.
-WOBS = (100.0, 120.0, 140.0, 160.0)
+WOBS = TABLE3_WOBS_KN
 RPM = 100.0
 T_END = 100.0
 LAW = "eq6"
