@@ -13,7 +13,7 @@ import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
 from agents.episodes import episode_metrics, run_episode, run_episodes_vec
-from agents.rundir import RunPaths, append_csv_row, save_checkpoint, save_model
+from agents.rundir import RunPaths, append_csv_row, read_timing, save_checkpoint, save_model
 from drill_env.cli import StopFlag, atomic_output
 from drill_env.metrics import METRIC_NAMES
 
@@ -98,11 +98,10 @@ class PaperEvalCallback(BaseCallback):
         self._load_history(self.num_timesteps)
         self._t0 = time.perf_counter()
         self._wall_before = 0.0  # training wall time of earlier sessions of this run (timing.json)
-        if self.run.timing.is_file():
-            try:
-                self._wall_before = float(json.loads(self.run.timing.read_text()).get("wall_s", 0.0))
-            except (OSError, ValueError, TypeError, AttributeError):
-                pass
+        try:
+            self._wall_before = float((read_timing(self.run.root) or {}).get("wall_s", 0.0))
+        except (ValueError, TypeError):
+            pass
 
     def _log_progress(self, m: dict[str, float]) -> None:
         """One row of ``eval_progress.csv``: env steps, training wall time so far (s, evaluations included)

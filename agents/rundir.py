@@ -106,23 +106,37 @@ def append_csv_row(path: Path, row: dict) -> None:
         wr.writerow(row)
 
 
+def read_timing(root: Path) -> dict | None:
+    """The run folder's ``timing.json`` as a mapping, or None if it is missing or unreadable."""
+    import json
+
+    p = Path(root) / "timing.json"
+    if not p.is_file():
+        return None
+    try:
+        data = json.loads(p.read_text())
+    except (OSError, ValueError):
+        return None
+    return data if isinstance(data, dict) else None
+
+
 def write_timing(run: RunPaths, algo: str, seed: int, wall_s: float, env_steps: int, add: bool = False,
                  **extra) -> None:
     """``timing.json``: the run's training wall time (s) and env steps, what the scoreboard reports; with
     ``add`` the numbers are added to those already in the file (a resumed SB3 run)."""
     import json
 
-    if add and run.timing.is_file():
+    from drill_env.cli import atomic_write_text
+
+    old = read_timing(run.root) if add else None
+    if old:
         try:
-            old = json.loads(run.timing.read_text())
             wall_s += float(old.get("wall_s", 0.0))
             env_steps += int(old.get("env_steps", 0))
-        except (OSError, ValueError, TypeError):
+        except (ValueError, TypeError):
             pass
     data = {"algo": algo, "seed": int(seed), "wall_s": float(wall_s), "env_steps": int(env_steps), **extra}
-    tmp = run.timing.with_suffix(".json.tmp")
-    tmp.write_text(json.dumps(data, indent=1) + "\n")
-    tmp.replace(run.timing)
+    atomic_write_text(run.timing, json.dumps(data, indent=1) + "\n")
 
 
 @dataclass(frozen=True)

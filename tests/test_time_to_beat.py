@@ -53,3 +53,18 @@ def test_cmaes_progress_has_the_per_scenario_J_it_reads(tmp_path):
 def test_a_folder_without_records_is_a_clear_error(tmp_path):
     with pytest.raises(ValueError, match="no progress.csv"):
         read_progress(tmp_path)
+
+
+def test_timing_adds_up_over_resumed_sessions(tmp_path):
+    """timing.json (what the scoreboard reports as training wall time): a resumed SB3 run adds its session."""
+    from agents.rundir import RunPaths, read_timing, write_timing
+
+    run = RunPaths(tmp_path)
+    assert read_timing(tmp_path) is None
+    write_timing(run, "sac", 3, 10.0, 100)
+    write_timing(run, "sac", 3, 5.5, 40, add=True)
+    assert read_timing(tmp_path) == {"algo": "sac", "seed": 3, "wall_s": 15.5, "env_steps": 140}
+    write_timing(run, "cmaes", 3, 2.0, 7, generations=1)  # the direct search writes its running totals
+    assert read_timing(tmp_path) == {"algo": "cmaes", "seed": 3, "wall_s": 2.0, "env_steps": 7, "generations": 1}
+    (tmp_path / "timing.json").write_text("not json")
+    assert read_timing(tmp_path) is None

@@ -3,12 +3,12 @@ whether it was warm-started) and the training-seed runs ``<algo>_seed<k>`` with 
 
 from __future__ import annotations
 
-import json
 import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+from agents.rundir import read_timing
 from drill_env import ENV_ID, RIG_ENV_ID
 
 #: Where the shipped agents live (one loadable folder each).
@@ -104,17 +104,6 @@ class SeedRun:
     seed: int
     path: Path
     timing: dict[str, Any] | None  #: timing.json (wall_s, env_steps), None if absent or unreadable
-
-
-def read_timing(folder: Path) -> dict[str, Any] | None:
-    p = folder / "timing.json"
-    if not p.is_file():
-        return None
-    try:
-        data = json.loads(p.read_text())
-    except (OSError, ValueError):
-        return None
-    return data if isinstance(data, dict) else None
 
 
 def seed_runs(root: Path) -> tuple[list[SeedRun], str]:
