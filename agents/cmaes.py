@@ -80,7 +80,7 @@ from agents.direct_policy import (
 )
 from agents.rundir import RunPaths, append_csv_row, command_line, write_timing
 from drill_env import ENV_ID
-from drill_env.cli import EXIT_INTERRUPTED, CLIError, OneLineErrorParser, StopFlag, guarded_main
+from drill_env.cli import EXIT_INTERRUPTED, CLIError, OneLineErrorParser, StopFlag, atomic_output, guarded_main
 
 ALGO = "cmaes"
 PROG = "train.py"
@@ -525,9 +525,8 @@ def latest_checkpoint(ckpt_dir: Path) -> Path | None:
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
-    tmp = path.with_name(path.name + ".tmp")
-    tmp.write_bytes(data)
-    tmp.replace(path)
+    with atomic_output(path) as tmp:
+        tmp.write_bytes(data)
 
 
 @dataclass
