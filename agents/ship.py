@@ -49,7 +49,7 @@ def ship(run_dir: Path, name: str, final: bool = False, root: Path | None = None
     if not final and run.best_json.is_file():
         shutil.copyfile(run.best_json, dest / "best.json")
     if run.timing.is_file():
-        shutil.copyfile(run.timing, dest / "timing.json")
+        shutil.copyfile(run.timing, dest / run.timing.name)
     return dest
 
 

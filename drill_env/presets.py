@@ -75,16 +75,16 @@ RIG = MappingProxyType({
 })
 
 
-#: the rig's measurement delay in seconds: RIG's ``sensor_delay_ticks`` of the default 10 ms tick
-RIG_SENSOR_DELAY_S = 0.02
-
-
 def rig_sensor_delay_ticks(control_dt: float) -> int:
-    """The rig's 20 ms measurement delay in ticks of a controller running at ``control_dt``, rounded up (never
-    less than 20 ms). ``sensor_delay_ticks`` counts control ticks, so a 0.1 s agent on the rig's registered
-    2 ticks would see 0.2 s of delay; the evaluation (:class:`agents.evaluation.EvalPlan`) applies this instead
-    unless the agent or the user sets the delay."""
-    return max(1, math.ceil(RIG_SENSOR_DELAY_S / float(control_dt) - 1e-9))
+    """The rig's measurement delay -- RIG's ``sensor_delay_ticks`` of the env's default tick, 2 x 10 ms = 20 ms
+    -- in ticks of a controller running at ``control_dt``, rounded up (never shorter). ``sensor_delay_ticks``
+    counts control ticks, so a 0.1 s agent on the rig's registered 2 ticks would see 0.2 s of delay; the
+    evaluation (:class:`agents.evaluation.EvalPlan`) applies this instead unless the agent or the user sets
+    the delay."""
+    from .env_config import EnvConfig
+
+    delay_s = RIG["sensor_delay_ticks"] * EnvConfig.control_dt
+    return max(1, math.ceil(delay_s / float(control_dt) - 1e-9))
 
 
 def env_kwargs(preset) -> dict:
@@ -95,4 +95,4 @@ def env_kwargs(preset) -> dict:
     return out
 
 
-__all__ = ["IDEAL", "RIG", "RIG_RANDOMIZE", "RIG_SENSOR_DELAY_S", "env_kwargs", "rig_sensor_delay_ticks"]
+__all__ = ["IDEAL", "RIG", "RIG_RANDOMIZE", "env_kwargs", "rig_sensor_delay_ticks"]
