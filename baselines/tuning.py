@@ -50,16 +50,17 @@ import hashlib
 import json
 import math
 import os
+import sys
 import tempfile
 import time
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from drill_env import kernel
-from drill_env.params import LIMITS, Actuators, BitRockLaw, Controller, Scenario, as_dict
+from drill_env.params import LIMITS, Actuators, BitRockLaw, Controller, Limit, Scenario, as_dict
 from drill_env.simulate import DEFAULT_DT, initial_state, make_problem
 
 from .policies import DynamicWOBPolicy, PIPolicy
@@ -354,14 +355,9 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
     folder = Path(cache_path) if cache_path is not None else cache_dir()
     path = folder / f"{'dynwob' if dynamic else 'pi'}-{key}.json"
     if cache and path.is_file():
-        try:
-            d = json.loads(path.read_text())
-            if d.get("settings") == settings:
-                d["grid_index"] = tuple(d["grid_index"])
-                d["from_cache"] = True
-                return TunedGains(**d)
-        except (OSError, ValueError, TypeError):
-            pass  # an unreadable cache entry is recomputed and replaced
+        cached = _read_cached(path, settings)
+        if cached is not None:
+            return cached
     t0 = time.perf_counter()
     kw = {"torque_max_knm": torque_max_knm, "wob_offset_frac": wob_offset_frac, "dynamic": dynamic, "dt": dt,
           "segment_s": segment_s, "actuators": act}
@@ -399,6 +395,61 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
     if cache:
         _write_json(path, {k: v for k, v in asdict(res).items() if k != "from_cache"})
     return res
+
+
+_CACHE_FLOATS = {"kp": "kp", "ki": "ki", "kw": "kw_kns", "grid_kp": "kp", "grid_ki": "ki", "grid_kw": "kw_kns",
+                 "J": None, "grid_J": None, "wob_kn": "wob_kn", "rpm": "rpm", "simulated_fraction": None,
+                 "wall_s": None}
+_CACHE_INTS = ("n_points", "n_finished")
+_CACHE_SOURCES = ("grid", "refined", "paper")
+
+
+def _cache_entry_error(d: Any) -> str | None:
+    """Why a cache entry does not fit :class:`TunedGains` (None if it does): a JSON object with every field,
+    the gains and the other numbers finite and in range (``LIMITS``; J, fractions and times >= 0), the counts
+    non-negative integers, ``source`` one of the tuner's."""
+    if not isinstance(d, dict):
+        return f"not a JSON object but {type(d).__name__}"
+    names = {f.name for f in fields(TunedGains)} - {"from_cache"}
+    missing, unknown = sorted(names - set(d)), sorted(set(d) - names)
+    if missing or unknown:
+        return f"missing keys {missing}" if missing else f"unknown keys {unknown}"
+    for name, limit in _CACHE_FLOATS.items():
+        v = d[name]
+        try:
+            (LIMITS[limit] if limit else Limit(0.0, None)).check(name, v)
+        except ValueError as exc:
+            return str(exc)
+    for name in _CACHE_INTS:
+        if isinstance(d[name], bool) or not isinstance(d[name], int) or d[name] < 0:
+            return f"{name} must be a non-negative integer, got {d[name]!r}"
+    gi = d["grid_index"]
+    if not isinstance(gi, list) or not all(isinstance(i, int) and not isinstance(i, bool) and i >= 0 for i in gi):
+        return f"grid_index must be a list of non-negative integers, got {gi!r}"
+    if d["source"] not in _CACHE_SOURCES:
+        return f"source must be one of {_CACHE_SOURCES}, got {d['source']!r}"
+    if not isinstance(d["dynamic"], bool) or not isinstance(d["key"], str) or not isinstance(d["settings"], dict):
+        return "dynamic must be a bool, key a string and settings an object"
+    return None
+
+
+def _read_cached(path: Path, settings: dict[str, Any]) -> TunedGains | None:
+    """The cached result at ``path`` if it is a valid entry for ``settings``; else None (then it is recomputed
+    and replaced), with a one-line warning on stderr naming the file when the entry is unreadable or invalid."""
+    try:
+        d = json.loads(path.read_text())
+    except (OSError, ValueError) as exc:
+        why = f"unreadable ({type(exc).__name__}: {str(exc).splitlines()[0] if str(exc) else ''})"
+    else:
+        why = _cache_entry_error(d)
+        if why is None:
+            if d["settings"] != settings:
+                return None  # a hash collision or an older layout: recompute silently, as for a new key
+            d["grid_index"] = tuple(d["grid_index"])
+            d["from_cache"] = True
+            return TunedGains(**d)
+    print(f"warning: tuning cache entry {path} is invalid: {why}; recomputing it", file=sys.stderr)
+    return None
 
 
 def _write_json(path: Path, data: dict) -> None:
