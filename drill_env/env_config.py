@@ -43,6 +43,7 @@ RESET_INFO_NAMES = (
     "wob_slew_kn_s",
     "sensor_noise",
     "sensor_delay_s",
+    "sensor_delay_ticks",
 )
 
 _NOISE_KEY_END = 2**52  # keys are exact in a float64 column of the packed arrays
@@ -88,7 +89,10 @@ def _normalize_randomize(r: Any) -> dict[str, Any] | None:
 class EnvConfig:
     """Validated settings of ``DrillString-v0`` (the env kwargs; see :class:`drill_env.env.DrillStringEnv`).
 
-    Invalid values raise ``ValueError`` naming the field and the allowed range.
+    Invalid values raise ``ValueError`` naming the field and the allowed range. The measurement delay is
+    given once: ``sensor_delay_ticks`` (control ticks) or ``sensor_delay_s`` (seconds, rounded up to ticks
+    by :func:`drill_env.presets.delay_ticks`; a :class:`~drill_env.presets.PresetDelay` yields to explicit
+    ticks). After validation ``sensor_delay_ticks`` holds the delay and ``sensor_delay_s`` is None.
     """
 
     wob_kn: float = 120.0
@@ -108,7 +112,8 @@ class EnvConfig:
     wob_lag_s: float = 0.0
     wob_slew_kn_s: float = math.inf
     sensor_noise: float = 0.0
-    sensor_delay_ticks: int = 0
+    sensor_delay_ticks: int | None = None
+    sensor_delay_s: float | None = None
 
     def __post_init__(self) -> None:
         def put(name, value):
@@ -149,12 +154,26 @@ class EnvConfig:
             LIMITS["lag_s"].check(f"{name} * (1 + randomize['actuator_scale'])", getattr(act, name) * (1.0 + xa))
         for name in ("torque_lag_s", "torque_slew_knm_s", "wob_lag_s", "wob_slew_kn_s"):
             put(name, float(getattr(act, name)))
-        d = self.sensor_delay_ticks
+        d, secs = self.sensor_delay_ticks, self.sensor_delay_s
+        from_s = ""
+        if secs is not None:
+            from .presets import PresetDelay, delay_ticks
+
+            if d is not None and not isinstance(secs, PresetDelay):
+                raise ValueError(f"sensor_delay_ticks = {d!r} and sensor_delay_s = {secs!r} are both set; give the "
+                                 "measurement delay once, in ticks or in seconds")
+            if d is None:
+                secs = _check("sensor_delay_s", "sensor_delay_s", secs)
+                d = delay_ticks(secs, self.control_dt)
+                from_s = f" (sensor_delay_s = {secs:g} s at control_dt = {self.control_dt:g} s, rounded up)"
+        d = 0 if d is None else d
         lim = LIMITS["sensor_delay_ticks"]
         hi = min(lim.hi, self.n_ticks - 1)
         if isinstance(d, bool) or not isinstance(d, numbers.Integral) or not lim.lo <= d <= hi:
-            raise ValueError(f"sensor_delay_ticks = {d!r} is out of range; allowed: integers in [{lim.lo:g}, "
-                             f"{hi:g}] (at most {lim.hi:g}, and shorter than the episode's {self.n_ticks} ticks)")
+            raise ValueError(f"sensor_delay_ticks = {d!r}{from_s} is out of range; allowed: integers in "
+                             f"[{lim.lo:g}, {hi:g}] (at most {lim.hi:g}, and shorter than the episode's "
+                             f"{self.n_ticks} ticks)")
+        put("sensor_delay_s", None)  # folded into the ticks: the delay is sensor_delay_ticks * control_dt
         put("sensor_delay_ticks", int(d))
 
     @property
@@ -217,7 +236,7 @@ class Episode:
         sc, law, act = self.scenario, self.law, self.actuators
         vals = (sc.wob_kn, sc.rpm, sc.initial_rpm, law.scale_a1, law.scale_a2, law.scale_beta,
                 cfg.torque_max_knm, act.torque_lag_s, act.torque_slew_knm_s, act.wob_lag_s, act.wob_slew_kn_s,
-                cfg.sensor_noise, cfg.sensor_delay_ticks * cfg.control_dt)
+                cfg.sensor_noise, cfg.sensor_delay_ticks * cfg.control_dt, cfg.sensor_delay_ticks)
         return {k: float(v) for k, v in zip(RESET_INFO_NAMES, vals, strict=True)}
 
 

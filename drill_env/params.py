@@ -113,6 +113,7 @@ LIMITS: dict[str, Limit] = {
     "lag_s": Limit(0.0, 10.0, "s"),  # actuator time constants
     "sensor_noise": Limit(0.0, 0.2),  # env: relative standard deviation of the sensor noise
     "sensor_delay_ticks": Limit(0, 1000, "ticks"),  # env: measurement delay (also < the episode's ticks)
+    "sensor_delay_s": Limit(0.0, 10.0, "s"),  # env: the same in seconds (rounded up to ticks)
     "actuator_scale": Limit(0.0, 0.5),  # env randomize: actuator time constants scaled in [1 - x, 1 + x]
     # baselines (SoftSpeed, Z-Torque): factors on the designed Z and omega_s, and filter / loop cut-offs
     "detuning_factor": Limit(0.0, 100.0, lo_open=True),

@@ -26,8 +26,12 @@ an AC top drive and an autodriller puts between a controller and the string (:da
 | `sensor_noise`       | 0.01  | 1 % relative standard deviation on the surface measurements (speed, angle,   |
 |                      |       | torque from the drive's current, hook-load WOB); rig sensors are quoted at   |
 |                      |       | about 1-2 % of reading or full scale.                                         |
-| `sensor_delay_ticks` | 2     | 20 ms from the measurement to the controller: sampling, the drive's fieldbus |
-|                      |       | and the PLC cycle, each of the order of 5-10 ms.                              |
+| `sensor_delay_s`     | 0.02  | 20 ms from the measurement to the controller: sampling, the drive's fieldbus |
+|                      |       | and the PLC cycle, each of the order of 5-10 ms. A time, so that every       |
+|                      |       | `control_dt` gets it: ceil(0.02 s / control_dt) ticks (2 at the default      |
+|                      |       | 10 ms, as the rig's `sensor_delay_ticks` = 2 before; 1 at 0.1 s; 20 at 1 ms).|
+|                      |       | An explicit `sensor_delay_ticks` replaces it (configs written in ticks load  |
+|                      |       | unchanged); an explicit `sensor_delay_s` with it is an error.                |
 | `randomize`          | below | domain randomization (issue 8): WOB_ref 100-160 kN, omega_ref 60-120 rpm,    |
 |                      |       | initial speed 50-90 rpm, a1, a2, beta each x [0.85, 1.15], tau_T and tau_W   |
 |                      |       | each x [0.7, 1.3].                                                            |
@@ -40,6 +44,28 @@ from __future__ import annotations
 
 import math
 from types import MappingProxyType
+
+
+class PresetDelay(float):
+    """A preset's sensor delay in seconds (a ``float``) that yields to an explicit ``sensor_delay_ticks``: the
+    registered default of ``DrillStringRig-v0``, so that ``gymnasium.make("DrillStringRig-v0",
+    sensor_delay_ticks=1)`` (the shipped 0.1 s configs) means 1 tick, while a plain ``sensor_delay_s`` given
+    together with ``sensor_delay_ticks`` is refused as ambiguous."""
+
+    def __repr__(self) -> str:
+        return f"PresetDelay({float(self)!r})"
+
+
+#: The rig's measurement delay, s (see the table above).
+RIG_SENSOR_DELAY_S = 0.02
+
+
+def delay_ticks(delay_s: float, control_dt: float) -> int:
+    """A delay of ``delay_s`` seconds in control ticks of ``control_dt``: ceil(delay_s / control_dt), rounded up
+    (never shorter than asked), with a relative tolerance of 1e-9 so that float error does not add a tick
+    (0.02 / 0.01 = 2, not 3). The one conversion of the env's ``sensor_delay_s`` and the evaluation's."""
+    return max(0, math.ceil(float(delay_s) / float(control_dt) - 1e-9))
+
 
 #: ``DrillString-v0``: the paper's ideal model (the env defaults, spelled out).
 IDEAL = MappingProxyType({
@@ -70,21 +96,16 @@ RIG = MappingProxyType({
     "wob_lag_s": 1.0,
     "wob_slew_kn_s": 10.0,
     "sensor_noise": 0.01,
-    "sensor_delay_ticks": 2,
+    "sensor_delay_s": PresetDelay(RIG_SENSOR_DELAY_S),
     "randomize": RIG_RANDOMIZE,
 })
 
 
 def rig_sensor_delay_ticks(control_dt: float) -> int:
-    """The rig's measurement delay -- RIG's ``sensor_delay_ticks`` of the env's default tick, 2 x 10 ms = 20 ms
-    -- in ticks of a controller running at ``control_dt``, rounded up (never shorter). ``sensor_delay_ticks``
-    counts control ticks, so a 0.1 s agent on the rig's registered 2 ticks would see 0.2 s of delay; the
-    evaluation (:class:`agents.evaluation.EvalPlan`) applies this instead unless the agent or the user sets
-    the delay."""
-    from .env_config import EnvConfig
-
-    delay_s = RIG["sensor_delay_ticks"] * EnvConfig.control_dt
-    return max(1, math.ceil(delay_s / float(control_dt) - 1e-9))
+    """The rig's measurement delay, :data:`RIG_SENSOR_DELAY_S` = 20 ms, in ticks of a controller running at
+    ``control_dt``, rounded up (:func:`delay_ticks`; 2 at the default 10 ms tick, 1 at 0.1 s) -- what
+    ``DrillStringRig-v0`` itself applies when no ``sensor_delay_ticks`` is given."""
+    return max(1, delay_ticks(RIG_SENSOR_DELAY_S, control_dt))
 
 
 def env_kwargs(preset) -> dict:
@@ -95,4 +116,5 @@ def env_kwargs(preset) -> dict:
     return out
 
 
-__all__ = ["IDEAL", "RIG", "RIG_RANDOMIZE", "env_kwargs", "rig_sensor_delay_ticks"]
+__all__ = ["IDEAL", "RIG", "RIG_RANDOMIZE", "RIG_SENSOR_DELAY_S", "PresetDelay", "delay_ticks", "env_kwargs",
+           "rig_sensor_delay_ticks"]

@@ -19,10 +19,14 @@ RIG_ID = "DrillStringRig-v0"
 
 
 def test_rig_registration_is_the_documented_preset_and_v0_stays_ideal():
+    from drill_env.presets import rig_sensor_delay_ticks
+
     spec = gym.spec(RIG_ID)
     assert spec.kwargs == presets.env_kwargs(presets.RIG) and spec.max_episode_steps is None
     cfg = gym.make(RIG_ID).unwrapped.config
     for key, value in presets.RIG.items():
+        if key == "sensor_delay_s":  # folded into ticks of the env's tick (tests/test_sensor_delay.py)
+            key, value = "sensor_delay_ticks", rig_sensor_delay_ticks(cfg.control_dt)
         got = getattr(cfg, key)
         assert (got == dict(value)) if key == "randomize" else got == value, key
     ideal = gym.make("DrillString-v0").unwrapped.config
@@ -199,7 +203,7 @@ def test_rig_sensor_delay_is_20_ms_in_every_policy_tick():
     from drill_env.env_config import EnvConfig
     from drill_env.presets import RIG, rig_sensor_delay_ticks
 
-    assert RIG["sensor_delay_ticks"] == rig_sensor_delay_ticks(EnvConfig.control_dt) == 2
+    assert RIG["sensor_delay_s"] == 0.02 and rig_sensor_delay_ticks(EnvConfig.control_dt) == 2
     plan = EvalPlan(wobs=[120.0], rpms=[100.0], env_id=RIG_ENV_ID)
     for dt, ticks in ((0.01, 2), (0.1, 1), (0.015, 2), (0.005, 4)):
         kw = plan.env_kwargs(PolicySpec("a", "agent", None, {"control_dt": dt}), 120.0, 100.0)
