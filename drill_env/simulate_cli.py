@@ -13,6 +13,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import os
 import sys
 from collections.abc import Sequence
 
@@ -25,6 +26,8 @@ from .params import LIMITS, Actuators, BitRockLaw, Controller, Scenario
 from .simulate import DEFAULT_DT, DEFAULT_SAMPLE_DT, Trajectories, warm_up
 
 PROG = "python -m drill_env.simulate"
+#: Exit status when stdout's reader closed the pipe early: 128 + SIGPIPE, the shell's status of such a tool.
+EXIT_BROKEN_PIPE = 141
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -37,7 +40,7 @@ def build_parser() -> argparse.ArgumentParser:
             "Simulate the PI-controlled drillstring of Monteiro & Trindade (2017) and print its metrics. "
             "Defaults are the paper's Figure 6 case (120 kN, 100 rpm, Kp 200 N m s, Ki 100 N m, 100 s, "
             "starting from free rotation at 70 rpm). Exit status: 0 ok, 1 the run went non-finite, "
-            "2 bad input, 130 interrupted."
+            "2 bad input, 130 interrupted, 141 the output pipe closed early."
         ),
     )
     p.add_argument("--wob-kn", type=limited("wob_kn"), default=120.0, metavar="KN",
@@ -169,15 +172,21 @@ def run_cli(argv: Sequence[str] | None = None) -> dict:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    """The CLI; returns the exit status (0 ok, 1 the run went non-finite, 2 bad input, 130 interrupted).
+    """The CLI; returns the exit status (0 ok, 1 the run went non-finite, 2 bad input, 130 interrupted, 141 the
+    output's reader closed the pipe, e.g. ``| head -c 300``: no message, no traceback).
 
     Every error is one line ``python -m drill_env.simulate: error: ...`` on stderr, with no traceback.
     """
     try:
-        return _main(argv)
+        code = _main(argv)
+        sys.stdout.flush()  # a reader that closed early (``| head``) shows here, not at the interpreter's exit
+        return code
     except KeyboardInterrupt:  # anywhere, the first imports of the CLI helpers included
         print(f"{PROG}: error: interrupted; nothing was written", file=sys.stderr)
         return 130  # drill_env.cli.EXIT_INTERRUPTED
+    except BrokenPipeError:  # the reader took what it wanted: stop quietly, as a tool killed by SIGPIPE does
+        os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
+        return EXIT_BROKEN_PIPE
 
 
 def _main(argv: Sequence[str] | None) -> int:
