@@ -20,10 +20,10 @@ from .fe import assemble
 from .params import BitRockLaw, Controller, DrillString, Scenario
 
 
-@lru_cache(maxsize=1)
-def string_pack() -> kernel.StringPack:
-    """The paper's string (Table 1, 10 elements) in kernel form, shared read-only by every env."""
-    return kernel.StringPack(assemble(DrillString()))
+@lru_cache(maxsize=8)
+def string_pack(length_m: float = DrillString.length) -> kernel.StringPack:
+    """The paper's string (Table 1, 10 elements; ``length_m`` its length L) in kernel form, shared read-only."""
+    return kernel.StringPack(assemble(DrillString(length=float(length_m))))
 
 
 class SystemBatch:
@@ -36,7 +36,7 @@ class SystemBatch:
     """
 
     def __init__(self, cfg: EnvConfig, n: int, n_trunc: int, parallel: bool = False):
-        sp = string_pack()
+        sp = string_pack(cfg.string_length_m)
         self.sp = sp
         self.cfg = cfg
         self.n = n

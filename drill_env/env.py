@@ -175,7 +175,8 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
                    control_dt=0.01, obs_mode="surface", torque_max_knm=40.0, wob_offset_frac=0.2,
                    torque_penalty=0.0, wob_penalty=0.0, randomize=None, friction_source="eq6",
                    torque_lag_s=0.0, torque_slew_knm_s=inf, wob_lag_s=0.0, wob_slew_kn_s=inf,
-                   sensor_noise=0.0, sensor_delay_ticks=None, sensor_delay_s=None, render_mode=None)
+                   sensor_noise=0.0, sensor_delay_ticks=None, sensor_delay_s=None,
+                   friction_factors=(1.0, 1.0, 1.0), string_length_m=3000.0, render_mode=None)
     ```
 
     | Argument             | Meaning                                            | Allowed    | v0   | Rig-v0 |
@@ -198,13 +199,19 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
     | `sensor_noise`       | relative standard deviation of the sensor noise    | [0, 0.2]   | 0    | 0.01   |
     | `sensor_delay_ticks` | measurement delay, ticks (< t_end / control_dt)    | [0, 1000]  | 0    |        |
     | `sensor_delay_s`     | the same in s, rounded up to ticks (not with ticks)| [0, 10]    |      | 0.02   |
+    | `friction_factors`   | nominal factors of a1, a2, beta (eq. 2 / 6)        | [0.5, 2]   | 1    | 1      |
+    | `string_length_m`    | drillstring length L, m (Table 1: 3000)            | [1000, 1e4]| 3000 | 3000   |
     | `randomize`          | domain randomization (below)                       |            | None | below  |
 
     * `randomize`: None or a dict with any of `wob_kn: (lo, hi)`, `rpm: (lo, hi)`, `initial_rpm: (lo, hi)`
       (inside the ranges above), `friction_scale: x` in [0, 0.5] (a1, a2, beta each scaled by a factor
-      drawn in [1 - x, 1 + x]) and `actuator_scale: x` in [0, 0.5] (tau_T and tau_W likewise). Rig-v0:
+      drawn in [1 - x, 1 + x], times `friction_factors`) and `actuator_scale: x` in [0, 0.5] (tau_T and
+      tau_W likewise). Rig-v0:
       `{"wob_kn": (100, 160), "rpm": (60, 120), "initial_rpm": (50, 90), "friction_scale": 0.15,
       "actuator_scale": 0.3}`.
+    * `friction_factors` and `string_length_m` set a context off the paper's nominal one (the benchmark
+      suites of :mod:`drill_env.protocol`): a bit-rock law with a1, a2, beta scaled, and the string of
+      Table 1 with another length L (same section, 10 elements).
     * The delay is set once, in ticks or in seconds (both: `ValueError`). `sensor_delay_s` = s gives
       ceil(s / control_dt) ticks (:func:`drill_env.presets.delay_ticks`, tolerance 1e-9), so Rig-v0's 20 ms
       is 2 ticks at 10 ms and 1 tick at 0.1 s. Rig-v0's registered 20 ms yields to an explicit
@@ -226,10 +233,10 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
     the episode (`RESET_INFO_NAMES` of :mod:`drill_env.env_config`): the drawn `wob_ref_kn`, `rpm_ref`,
     `initial_rpm`, friction factors `scale_a1`, `scale_a2`, `scale_beta`, and the rig parameters
     `torque_max_knm`, `torque_lag_s`, `torque_slew_knm_s`, `wob_lag_s`, `wob_slew_kn_s`, `sensor_noise`,
-    `sensor_delay_s`, `sensor_delay_ticks`. The unwrapped env exposes `omega_ref` (rad/s), `wob_ref` (N), `scenario`
-    (:class:`drill_env.params.Scenario`), `friction` (:class:`BitRockLaw`), `actuators`
-    (:class:`drill_env.params.Actuators`), `uses_eq6` and `config` (:class:`EnvConfig`, the constructor's
-    settings).
+    `sensor_delay_s`, `sensor_delay_ticks`, `string_length_m`. The unwrapped env exposes `omega_ref`
+    (rad/s), `wob_ref` (N), `scenario` (:class:`drill_env.params.Scenario`), `friction`
+    (:class:`BitRockLaw`), `actuators` (:class:`drill_env.params.Actuators`), `uses_eq6` and `config`
+    (:class:`EnvConfig`, the constructor's settings).
 
     ## Version History
 
@@ -262,6 +269,8 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
         sensor_noise: float = 0.0,
         sensor_delay_ticks: int | None = None,
         sensor_delay_s: float | None = None,
+        friction_factors: tuple[float, float, float] = (1.0, 1.0, 1.0),
+        string_length_m: float = 3000.0,
         render_mode: str | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -279,7 +288,8 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
                         friction_source=friction_source, torque_lag_s=torque_lag_s,
                         torque_slew_knm_s=torque_slew_knm_s, wob_lag_s=wob_lag_s, wob_slew_kn_s=wob_slew_kn_s,
                         sensor_noise=sensor_noise, sensor_delay_ticks=sensor_delay_ticks,
-                        sensor_delay_s=sensor_delay_s)
+                        sensor_delay_s=sensor_delay_s, friction_factors=friction_factors,
+                        string_length_m=string_length_m)
         self.config = cfg
         self.render_mode = render_mode
         self._batch = SystemBatch(cfg, 1, cfg.n_ticks)

@@ -44,6 +44,7 @@ RESET_INFO_NAMES = (
     "sensor_noise",
     "sensor_delay_s",
     "sensor_delay_ticks",
+    "string_length_m",
 )
 
 _NOISE_KEY_END = 2**52  # keys are exact in a float64 column of the packed arrays
@@ -114,6 +115,8 @@ class EnvConfig:
     sensor_noise: float = 0.0
     sensor_delay_ticks: int | None = None
     sensor_delay_s: float | None = None
+    friction_factors: tuple[float, float, float] = (1.0, 1.0, 1.0)
+    string_length_m: float = 3000.0
 
     def __post_init__(self) -> None:
         def put(name, value):
@@ -174,6 +177,13 @@ class EnvConfig:
                              f"[{lim.lo:g}, {hi:g}] (at most {lim.hi:g}, and shorter than the episode's "
                              f"{self.n_ticks} ticks)")
         put("sensor_delay_s", None)  # folded into the ticks: the delay is sensor_delay_ticks * control_dt
+        ff = self.friction_factors
+        if isinstance(ff, (str, bytes)) or not hasattr(ff, "__len__") or len(ff) != 3:
+            raise ValueError(f"friction_factors must be three factors (a1, a2, beta) in {LIMITS['friction_factor']}"
+                             f", got {ff!r}")
+        put("friction_factors", tuple(_check("friction_factor", f"friction_factors[{i}]", v)
+                                      for i, v in enumerate(ff)))
+        put("string_length_m", _check("string_length_m", "string_length_m", self.string_length_m))
         put("sensor_delay_ticks", int(d))
 
     @property
@@ -236,7 +246,8 @@ class Episode:
         sc, law, act = self.scenario, self.law, self.actuators
         vals = (sc.wob_kn, sc.rpm, sc.initial_rpm, law.scale_a1, law.scale_a2, law.scale_beta,
                 cfg.torque_max_knm, act.torque_lag_s, act.torque_slew_knm_s, act.wob_lag_s, act.wob_slew_kn_s,
-                cfg.sensor_noise, cfg.sensor_delay_ticks * cfg.control_dt, cfg.sensor_delay_ticks)
+                cfg.sensor_noise, cfg.sensor_delay_ticks * cfg.control_dt, cfg.sensor_delay_ticks,
+                cfg.string_length_m)
         return {k: float(v) for k, v in zip(RESET_INFO_NAMES, vals, strict=True)}
 
 
@@ -244,13 +255,16 @@ def draw_system(cfg: EnvConfig, rng: np.random.Generator) -> Episode:
     """One episode, drawn from ``rng`` in a fixed order (each draw only if that quantity is randomized).
 
     Uniform draws: WOB_ref, omega_ref, initial rpm (``randomize`` pairs); the friction scale factors of
-    a1, a2, beta in [1 - x, 1 + x] (``friction_scale`` x); the scale factors of the torque and WOB lags
-    (``actuator_scale``); then, with ``sensor_noise`` > 0, the integer key of the noise stream.
+    a1, a2, beta in [1 - x, 1 + x] (``friction_scale`` x; times the nominal ``friction_factors``); the scale
+    factors of the torque and WOB lags (``actuator_scale``); then, with ``sensor_noise`` > 0, the integer key
+    of the noise stream.
     """
     r = cfg.randomize or {}
     vals = {key: float(rng.uniform(*r[key])) if key in r else getattr(cfg, key) for key in _RANGED}
     x = r.get("friction_scale", 0.0)
     s1, s2, s3 = (float(v) for v in rng.uniform(1.0 - x, 1.0 + x, size=3)) if x > 0.0 else (1.0, 1.0, 1.0)
+    if cfg.friction_factors != (1.0, 1.0, 1.0):  # the nominal factors, times the drawn ones
+        s1, s2, s3 = (f * s for f, s in zip(cfg.friction_factors, (s1, s2, s3), strict=True))
     act = cfg.actuators
     xa = r.get("actuator_scale", 0.0)
     if xa > 0.0:

@@ -115,6 +115,9 @@ LIMITS: dict[str, Limit] = {
     "sensor_delay_ticks": Limit(0, 1000, "ticks"),  # env: measurement delay (also < the episode's ticks)
     "sensor_delay_s": Limit(0.0, 10.0, "s"),  # env: the same in seconds (rounded up to ticks)
     "actuator_scale": Limit(0.0, 0.5),  # env randomize: actuator time constants scaled in [1 - x, 1 + x]
+    "friction_factor": Limit(0.5, 2.0),  # env: nominal scale factor of a1, a2 or beta (eq. 2 / 6)
+    "string_length_m": Limit(1000.0, 10000.0, "m"),  # env: drillstring length L (paper 3000 m; the fixed
+    # kernel step is checked against the reference integrator at 2400 and 3600 m, tests/test_protocol.py)
     # baselines (SoftSpeed, Z-Torque): factors on the designed Z and omega_s, and filter / loop cut-offs
     "detuning_factor": Limit(0.0, 100.0, lo_open=True),
     "cutoff_rad_s": Limit(0.0, 1e4, "rad/s", lo_open=True),  # also below the Nyquist rate pi / control_dt
