@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from drill_env.metrics import METRIC_NAMES, compute
+from drill_env.metrics import METRIC_NAMES, SPLIT_NAMES, compute
 
 #: Info channels recorded for the metrics.
 TRAJ_KEYS = ("t", "omega_bit", "omega_table", "torque_table", "wob", "stuck")
@@ -85,6 +85,8 @@ def run_episodes(policy, env_id: str = "DrillString-v0", num_envs: int = 1, seed
             dt = t[1] - t[0]
             horizon = n_ticks * dt
             out["J"][i] = (out["J"][i] * (t[-1] - t[0]) + (horizon - (t[-1] - t[0]))) / horizon
+            for name in SPLIT_NAMES:  # the split of the finite part would not add up to the J above
+                out[name][i] = np.nan
     out["failed"] = failed
     out["wob_ref_kn"] = wob_ref * 1e-3
     out["rpm_ref"] = omega_ref * 60.0 / (2.0 * np.pi)

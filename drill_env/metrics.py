@@ -27,6 +27,20 @@ Plausibility of the actuation (what a rig can do), next to J in every table:
   drive slews its torque at tens of kN m/s at most, a hook load its WOB at ~10 kN/s);
 * ``startup_stick_s``: duration of the first stick phase (the stuck start), until the first release; 0 if
   the bit never sticks, the rest of the run if it never breaks free.
+
+J split into start-up and steady state (issue 18), on J's window [tau, tau + dt_window] (default from t_0):
+
+* ``J_start``: the mean of |w_b - w_ref| / w_ref over the first :data:`START_S` = 5 s of the window (J's
+  normalisation, eq. 5, on that interval);
+* ``J_steady``: the same over t >= tau + :data:`STEADY_S` = 20 s, to the end of J's window;
+* ``J_start_share``: the share of J that comes from the first 5 s, i.e. the first 5 s' part of J's integral
+  divided by the whole: (integral of |w_b - w_ref| / w_ref over the first 5 s) / (integral over J's window)
+  = J_start x 5 s / (J x T), T the window's length. So ``J_start_share * J * T`` is the first 5 s' integral
+  (exactly, when 5 s is a sample time, as on the 10 ms grids of the env and the CLI); 0 when J = 0.
+
+These three are the exception to "finite": a window too short for them gives NaN (``null`` in strict JSON,
+``nan`` in CSV), documented, not a failure -- ``J_start`` and ``J_start_share`` when J's window is shorter
+than 5 s, ``J_steady`` when it does not extend past 20 s (:func:`undefined_metrics`).
 """
 
 from __future__ import annotations
@@ -52,7 +66,16 @@ METRIC_NAMES = (
     "max_torque_rate_knm_s",
     "max_wob_rate_kn_s",
     "startup_stick_s",
+    "J_start",
+    "J_steady",
+    "J_start_share",
 )
+#: The J split (module docstring): NaN by definition when J's window is too short for it.
+SPLIT_NAMES = ("J_start", "J_steady", "J_start_share")
+#: Length of the start-up part of J's window, s.
+START_S = 5.0
+#: Start of the steady-state part of J's window, s after its start.
+STEADY_S = 20.0
 
 
 def _check_samples(t: np.ndarray) -> None:
@@ -85,6 +108,42 @@ def deviation_index(
     sel = _window(t, tau, dt_window)
     w_ref = np.asarray(omega_ref, dtype=float)[..., None]
     return time_mean(t[sel], np.abs(omega_bit[..., sel] - w_ref) / w_ref)
+
+
+def undefined_metrics(window_s: float) -> tuple[str, ...]:
+    """The metrics that are NaN by definition for a J window of ``window_s`` seconds (too short for them)."""
+    out = []
+    if window_s < START_S - 1e-9:
+        out += ["J_start", "J_start_share"]
+    if window_s <= STEADY_S + 1e-9:
+        out.append("J_steady")
+    return tuple(out)
+
+
+def j_split(t: np.ndarray, omega_bit: np.ndarray, omega_ref, tau: float = 0.0,
+            dt_window: float | None = 100.0) -> dict[str, np.ndarray]:
+    """``J_start``, ``J_steady`` and ``J_start_share`` (module docstring) on J's window [tau, tau + dt_window].
+
+    Trapezoidal integrals on the samples of each part (as :func:`deviation_index`); NaN where the window is
+    too short (:func:`undefined_metrics`).
+    """
+    sel = _window(t, tau, dt_window)
+    tw = t[sel]
+    w_ref = np.asarray(omega_ref, dtype=float)[..., None]
+    dev = np.abs(omega_bit[..., sel] - w_ref) / w_ref
+    nan = np.full(dev.shape[:-1], np.nan)
+    out = {name: nan.copy() for name in SPLIT_NAMES}
+    first = tw <= tw[0] + START_S + 1e-9
+    if tw[-1] - tw[0] >= START_S - 1e-9 and first.sum() >= 2:
+        t_first = tw[first][-1] - tw[0]
+        out["J_start"] = time_mean(tw[first], dev[..., first])
+        total = time_mean(tw, dev) * (tw[-1] - tw[0])  # J x T
+        part = out["J_start"] * t_first
+        out["J_start_share"] = np.divide(part, total, out=np.zeros_like(part, dtype=float), where=total > 0)
+    late = tw >= tw[0] + STEADY_S - 1e-9
+    if tw[-1] - tw[0] > STEADY_S + 1e-9 and late.sum() >= 2:
+        out["J_steady"] = time_mean(tw[late], dev[..., late])
+    return {k: out[k] for k in SPLIT_NAMES}
 
 
 def stick_fraction(t: np.ndarray, stuck: np.ndarray, tau: float = 0.0, dt_window: float | None = None):
@@ -144,7 +203,8 @@ def compute(
     torque_table, wob, stuck.
 
     ``omega_ref`` (rad/s) and ``wob_ref`` (N) are scalars or arrays matching the batch shape. J uses the
-    window [tau, tau + dt_window] (eq. 5; ``None`` = to the end); the other metrics use the whole run.
+    window [tau, tau + dt_window] (eq. 5; ``None`` = to the end), and so does its split (:func:`j_split`); the
+    other metrics use the whole run.
     ``t`` needs at least two samples (``ValueError`` otherwise).
     """
     t = np.asarray(traj["t"], dtype=float)
@@ -168,4 +228,5 @@ def compute(
         "max_torque_rate_knm_s": max_rate(t, tq) * 1e-3,
         "max_wob_rate_kn_s": max_rate(t, wob) * 1e-3,
         "startup_stick_s": startup_stick(t, stuck),
+        **j_split(t, wb, omega_ref, tau, dt_window),
     }

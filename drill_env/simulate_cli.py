@@ -21,7 +21,7 @@ import numpy as np
 
 from . import simulate as _sim
 from .cli import law_choices
-from .metrics import METRIC_NAMES
+from .metrics import METRIC_NAMES, undefined_metrics
 from .params import LIMITS, Actuators, BitRockLaw, Controller, Scenario
 from .simulate import DEFAULT_DT, DEFAULT_SAMPLE_DT, Trajectories, warm_up
 
@@ -124,7 +124,8 @@ def run_cli(argv: Sequence[str] | None = None) -> dict:
     traj = _sim.simulate(scenario, controller, law=law, actuators=actuators, t_end=args.t_end,
                     integrator=args.integrator, sample_dt=sample_dt, dt=dt)
     m = {k: float(v[0]) for k, v in traj.metrics(dt_window=args.t_end).items()}
-    ok = traj.status[0] == 0 and all(math.isfinite(v) for v in m.values())
+    undefined = undefined_metrics(args.t_end)  # the J split of a short run: NaN (JSON null) by definition
+    ok = traj.status[0] == 0 and all(math.isfinite(v) for k, v in m.items() if k not in undefined)
     result = {
         **m,
         "status": "ok" if ok else "non-finite state",
@@ -164,7 +165,7 @@ def run_cli(argv: Sequence[str] | None = None) -> dict:
         print(f"{'metric':<18} value")
         print(f"{'J (%)':<18} {100 * m['J']:.2f}")
         for k in METRIC_NAMES[1:]:
-            print(f"{k:<18} {m[k]:.4g}")
+            print(f"{k:<18} {'n/a (run too short)' if k in undefined else f'{m[k]:.4g}'}")
         print(f"{'wall_s':<18} {traj.wall_s:.4f}")
         if plot is not None:
             print(f"plot written to {plot}")

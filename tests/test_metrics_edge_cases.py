@@ -62,7 +62,9 @@ def test_simulated_zero_gain_run_has_finite_metrics():
     traj = simulate(Scenario(t_end=20.0), Controller(kp=0.0, ki=0.0))
     m = traj.metrics(dt_window=20.0)
     assert traj.status[0] == 0
-    assert all(np.isfinite(v[0]) for v in m.values()), m
+    short = metrics.undefined_metrics(20.0)  # J_steady: a 20 s run has no t > 20 s (NaN by definition)
+    assert short == ("J_steady",) and np.isnan(m["J_steady"][0])
+    assert all(np.isfinite(v[0]) for k, v in m.items() if k not in short), m
     assert m["severity"][0] == 0.0 and m["stick_fraction"][0] > 0.9
 
 
@@ -70,4 +72,6 @@ def test_simulated_one_tick_run_has_finite_metrics():
     traj = simulate(Scenario(t_end=0.01), Controller(), t_end=0.01)
     assert traj.t.size == 2
     m = traj.metrics(dt_window=0.01)
-    assert all(np.isfinite(v[0]) for v in m.values()), m
+    short = metrics.undefined_metrics(0.01)
+    assert set(short) == set(metrics.SPLIT_NAMES) and all(np.isnan(m[k][0]) for k in short)
+    assert all(np.isfinite(v[0]) for k, v in m.items() if k not in short), m

@@ -14,7 +14,7 @@ import pytest
 
 import baselines.sweep.execute as sweep_execute
 from baselines.sweep import FIG_CONSTANT, FIG_DYNAMIC, main, read_csv
-from drill_env.metrics import METRIC_NAMES
+from drill_env.metrics import METRIC_NAMES, undefined_metrics
 
 ROOT = Path(__file__).resolve().parents[1]
 #: 2 panels x 3 x 3 = 18 points of 10 s in chunks of 2: nine chunks.
@@ -80,8 +80,10 @@ def test_stuck_bit_panel_writes_strict_json(tmp_path):
     assert opt is not None and opt["severity"] == 0.0 and opt["stick_fraction"] > 0.9
     rows = read_csv(out / "sweep.csv")
     assert rows["J"].size == 4 and np.all(rows["status"] == 0)
+    short = undefined_metrics(20.0)  # J_steady of a 20 s horizon: NaN in the CSV, null in the JSON
+    assert short == ("J_steady",) and opt["J_steady"] is None and np.all(np.isnan(rows["J_steady"]))
     for name in METRIC_NAMES:
-        assert np.all(np.isfinite(rows[name])), name
+        assert name in short or np.all(np.isfinite(rows[name])), name
 
 
 def test_reused_out_never_mixes_old_and_new_files(tmp_path):

@@ -10,7 +10,7 @@ import warnings
 
 import numpy as np
 
-from drill_env.metrics import METRIC_NAMES
+from drill_env.metrics import METRIC_NAMES, undefined_metrics
 from drill_env.params import Controller, Scenario
 
 from .grid import SAMPLE_DT
@@ -73,6 +73,8 @@ def evaluate_points(wob_kn, kp, ki, kw, *, baseline: str = "pi", **sim) -> dict:
     status = np.zeros(n, dtype=np.int8)
     reason = [""] * n
 
+    undefined = undefined_metrics(sim["t_end"])  # the J split of a short horizon: NaN by definition
+
     def run(idx: np.ndarray) -> None:
         if idx.size == 0:
             return
@@ -98,7 +100,7 @@ def evaluate_points(wob_kn, kp, ki, kw, *, baseline: str = "pi", **sim) -> dict:
         for name in METRIC_NAMES:
             out[name][idx] = m[name]
         for j, i in enumerate(idx):
-            off = [name for name in METRIC_NAMES if not np.isfinite(m[name][j])]
+            off = [name for name in METRIC_NAMES if not np.isfinite(m[name][j]) and name not in undefined]
             if off:  # the metrics are finite for every finished run; a defect if not, never hidden
                 status[i] = STATUS_BAD_J
                 reason[i] = ", ".join(f"{name} is {m[name][j]}" for name in off) + \

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -106,7 +107,7 @@ class SweepResult:
                 cfg.axes[0]: float(self.points["kp"][sel][j]),
                 cfg.axes[1]: float(self.points["ki"][sel][j]),
                 "J": float(J[j]),
-                **{name: float(self.metrics[name][sel][j]) for name in METRIC_NAMES if name != "J"},
+                **{name: _finite_or_none(self.metrics[name][sel][j]) for name in METRIC_NAMES if name != "J"},
             }
         paper = paper_optimum(p, cfg)
         if paper is not None:
@@ -140,6 +141,12 @@ class SweepResult:
                          "and over the runs of a resumed sweep)",
             "panels": [self.panel_summary(i) for i in range(len(cfg.panels))],
         }
+
+
+def _finite_or_none(x) -> float | None:
+    """A metric for the summary: None where it is undefined (the J split of a short horizon is NaN)."""
+    x = float(x)
+    return x if math.isfinite(x) else None
 
 
 def paper_optimum(panel: Panel, config: SweepConfig) -> dict | None:
