@@ -409,7 +409,8 @@ def _cache_entry_error(d: Any) -> str | None:
     the gains and the other numbers finite and in range (``LIMITS``; J, fractions and times >= 0), the counts
     non-negative integers, ``source`` one of the tuner's."""
     if not isinstance(d, dict):
-        return f"not a JSON object but {type(d).__name__}"
+        kind = {list: "an array", type(None): "null", str: "a string", bool: "a boolean"}.get(type(d), "a number")
+        return f"not a JSON object but {kind}"
     names = {f.name for f in fields(TunedGains)} - {"from_cache"}
     missing, unknown = sorted(names - set(d)), sorted(set(d) - names)
     if missing or unknown:
