@@ -70,6 +70,7 @@ class SystemBatch:
         self._make_views()
         self.active[:] = True
         self.episodes: list[Episode | None] = [None] * n
+        self.startups: list = [None] * n  # the off-bottom procedure's result of each system's episode
 
     _VIEWS = ("t", "ticks", "reward", "action", "ctrl", "law", "episode", "info", "state", "phase", "status",
               "terminated", "truncated", "active", "_args")
@@ -108,7 +109,8 @@ class SystemBatch:
 
     def load(self, b: int, episode: Episode) -> None:
         """Put system b at the start of ``episode``: free rotation at the initial rpm, t = 0, zero table
-        torque, the bit touching the rock with WOB = WOB_ref. Call :meth:`observe_started` after."""
+        torque, the bit touching the rock with WOB = WOB_ref; with ``startup="off_bottom"`` the end state of
+        the off-bottom procedure (:mod:`drill_env.startup`). Call :meth:`observe_started` after."""
         cfg = self.cfg
         sc = episode.scenario
         state, phase, t = _sim.initial_state(self.sp.n_dof, sc.initial_rpm, 1, wob_ref=sc.wob_ref)
@@ -121,6 +123,16 @@ class SystemBatch:
         controller = Controller(kp=0.0, ki=0.0, torque_cmd=0.0, torque_min=0.0, torque_max=tmax)
         self.ctrl[b] = _sim.ctrl_row(sc, controller, episode.actuators)
         self.law[b] = _sim.law_row(episode.law, sc.wob_kn, dynamic_wob=False)
+        self.startups[b] = None
+        if cfg.startup == "off_bottom":
+            from .startup import off_bottom_cached
+
+            res = off_bottom_cached(DrillString(length=cfg.string_length_m), sc, tuple(self.law[b]),
+                                    episode.actuators, tmax, cfg.dt)
+            self.state[b] = res.state
+            self.phase[b] = res.phase
+            self.ctrl[b, kernel.C_TORQUE_CMD] = res.torque_table  # the drive's torque at the handover
+            self.startups[b] = res
         ep = self.episode[b]
         ep[envstep.EP_OMEGA_REF] = sc.omega_ref
         ep[envstep.EP_WOB_REF] = sc.wob_ref

@@ -271,6 +271,7 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
         sensor_delay_s: float | None = None,
         friction_factors: tuple[float, float, float] = (1.0, 1.0, 1.0),
         string_length_m: float = 3000.0,
+        startup: str = "on_bottom",
         render_mode: str | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -289,7 +290,7 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
                         torque_slew_knm_s=torque_slew_knm_s, wob_lag_s=wob_lag_s, wob_slew_kn_s=wob_slew_kn_s,
                         sensor_noise=sensor_noise, sensor_delay_ticks=sensor_delay_ticks,
                         sensor_delay_s=sensor_delay_s, friction_factors=friction_factors,
-                        string_length_m=string_length_m)
+                        string_length_m=string_length_m, startup=startup)
         self.config = cfg
         self.render_mode = render_mode
         self._batch = SystemBatch(cfg, 1, cfg.n_ticks)
@@ -363,6 +364,8 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
             self.render()
         info = self._info()
         info.update(episode.info(self.config))
+        if self._batch.startups[0] is not None:
+            info.update(self._batch.startups[0].info)
         return self._batch.obs[0].copy(), info
 
     def step(self, action):

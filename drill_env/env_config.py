@@ -117,6 +117,7 @@ class EnvConfig:
     sensor_delay_s: float | None = None
     friction_factors: tuple[float, float, float] = (1.0, 1.0, 1.0)
     string_length_m: float = 3000.0
+    startup: str = "on_bottom"
 
     def __post_init__(self) -> None:
         def put(name, value):
@@ -185,6 +186,9 @@ class EnvConfig:
                                       for i, v in enumerate(ff)))
         put("string_length_m", _check("string_length_m", "string_length_m", self.string_length_m))
         put("sensor_delay_ticks", int(d))
+        from .startup import check_startup
+
+        check_startup(self.startup)
 
     @property
     def n_ticks(self) -> int:
@@ -271,7 +275,9 @@ def draw_system(cfg: EnvConfig, rng: np.random.Generator) -> Episode:
         f_tq, f_wob = (float(v) for v in rng.uniform(1.0 - xa, 1.0 + xa, size=2))
         act = replace(act, torque_lag_s=act.torque_lag_s * f_tq, wob_lag_s=act.wob_lag_s * f_wob)
     key = int(rng.integers(0, _NOISE_KEY_END)) if cfg.sensor_noise > 0.0 else 0
-    scenario = Scenario(wob_kn=vals["wob_kn"], rpm=vals["rpm"], initial_rpm=vals["initial_rpm"], t_end=cfg.t_end)
+    # off bottom the string starts at rest (the initial rpm is drawn all the same: the draw order holds)
+    initial_rpm = 0.0 if cfg.startup == "off_bottom" else vals["initial_rpm"]
+    scenario = Scenario(wob_kn=vals["wob_kn"], rpm=vals["rpm"], initial_rpm=initial_rpm, t_end=cfg.t_end)
     law = BitRockLaw(source=cfg.friction_source, scale_a1=s1, scale_a2=s2, scale_beta=s3)
     return Episode(scenario, law, act, key)
 

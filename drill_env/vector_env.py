@@ -21,6 +21,7 @@ from . import _envstep as envstep
 from .batch import SystemBatch
 from .env import FAILURE_REASON, INFO_NAMES
 from .env_config import RESET_INFO_NAMES, EnvConfig, draw_system
+from .startup import STARTUP_INFO_NAMES
 
 #: Batches at least this large are stepped by numba's threads (prange over chunks); measured on 2 cores:
 #: serial wins at 64 envs (424k vs 204k env-steps/s), threads win at 128 (557k vs 445k).
@@ -157,19 +158,22 @@ class DrillStringVectorEnv(VectorEnv):
     def _load(self, rows, cfg: EnvConfig | None = None) -> dict[str, np.ndarray]:
         """Start a new episode in each of ``rows``; their reset-info columns (zero elsewhere)."""
         cfg = cfg or self.config
-        extra = np.zeros((len(RESET_INFO_NAMES), self.num_envs))
+        names = RESET_INFO_NAMES + (STARTUP_INFO_NAMES if self.config.startup == "off_bottom" else ())
+        extra = np.zeros((len(names), self.num_envs))
         for i in rows:
             i = int(i)
             if self._rngs[i] is None:
                 self._rngs[i], _ = seeding.np_random(None)
             episode = draw_system(cfg, self._rngs[i])
             self._batch.load(i, episode)
-            extra[:, i] = list(episode.info(self.config).values())
+            extra[:len(RESET_INFO_NAMES), i] = list(episode.info(self.config).values())
+            if self._batch.startups[i] is not None:
+                extra[len(RESET_INFO_NAMES):, i] = list(self._batch.startups[i].info.values())
         self._batch.observe_started(np.asarray(rows, dtype=np.int64))
         self._ended[rows] = False
         if self._hist is not None or self.render_mode is not None:
             self._start_history(rows)
-        return dict(zip(RESET_INFO_NAMES, extra, strict=True))
+        return dict(zip(names, extra, strict=True))
 
     def reset(self, *, seed: int | list[int | None] | None = None, options: dict[str, Any] | None = None):
         n = self.num_envs
