@@ -163,11 +163,27 @@ def _steps(t_end: float, dt: float, sample_dt: float) -> tuple[int, int]:
     return n_rec * rec_every, rec_every
 
 
-def _run_fast(prob: Problem, lo: int, hi: int, t_end: float, dt: float, sample_dt: float):
+def start_states(prob: Problem, lo: int, hi: int, startup: str = "on_bottom", dt: float = DEFAULT_DT):
+    """(state, phase, t) of runs lo..hi at t = 0: the paper's on-bottom start (:func:`initial_state`), or
+    the end of the off-bottom procedure of :mod:`drill_env.startup` (run with each run's law row,
+    actuators, torque limit and the kernel step ``dt``)."""
+    from .startup import check_startup, off_bottom_cached
+
+    state, phase, t = initial_state(prob.model.n_dof, [s.initial_rpm for s in prob.scenarios[lo:hi]],
+                                    wob_ref=np.array([s.wob_ref for s in prob.scenarios[lo:hi]]))
+    if check_startup(startup) == "off_bottom":
+        for b in range(lo, hi):
+            res = off_bottom_cached(prob.string, prob.scenarios[b], tuple(prob.law_rows[b]), prob.actuators,
+                                    prob.controllers[b].torque_max, dt)
+            state[b - lo], phase[b - lo] = res.state, res.phase
+    return state, phase, t
+
+
+def _run_fast(prob: Problem, lo: int, hi: int, t_end: float, dt: float, sample_dt: float,
+              startup: str = "on_bottom"):
     sp = kernel.StringPack(prob.model)
     nb = hi - lo
-    state, phase, t = initial_state(sp.n_dof, [s.initial_rpm for s in prob.scenarios[lo:hi]],
-                                    wob_ref=np.array([s.wob_ref for s in prob.scenarios[lo:hi]]))
+    state, phase, t = start_states(prob, lo, hi, startup, dt)
     status = np.zeros(nb, dtype=np.int8)
     ctrl = np.ascontiguousarray(prob.ctrl[lo:hi])
     law = np.ascontiguousarray(prob.law_rows[lo:hi])
@@ -215,20 +231,23 @@ def simulate(
     dt: float = DEFAULT_DT,
     sample_dt: float = DEFAULT_SAMPLE_DT,
     rtol: float = 1e-3,
+    startup: str = "on_bottom",
 ) -> Trajectories:
     """Simulate one run or a batch (scenarios and controllers broadcast against each other).
 
     ``t_end`` defaults to the scenarios' horizon (they must share it). ``integrator`` is ``"fast"``
     (kernel, fixed step ``dt``) or ``"reference"`` (scipy RK45 at ``rtol``). Outputs are sampled every
     ``sample_dt`` seconds from t = 0. ``actuators``: top-drive / hook-load dynamics (default: ideal).
+    ``startup``: ``"on_bottom"`` (the paper's start) or ``"off_bottom"`` (t = 0 is the end of the scripted
+    off-bottom procedure of :mod:`drill_env.startup`, run by the fast kernel for either integrator).
     """
     prob = make_problem(scenarios, controllers, string, law, actuators)
     t_end = _horizon(prob, t_end)
     if integrator == "fast":
-        state, status, rec, wall = _run_fast(prob, 0, prob.size, t_end, dt, sample_dt)
+        state, status, rec, wall = _run_fast(prob, 0, prob.size, t_end, dt, sample_dt, startup)
         return _pack(prob, 0, prob.size, rec, status, state, wall, sample_dt)
     if integrator == "reference":
-        return _run_reference(prob, t_end, sample_dt, rtol)
+        return _run_reference(prob, t_end, sample_dt, rtol, startup, dt)
     raise ValueError(f"integrator = {integrator!r} is not allowed; allowed: 'fast', 'reference'")
 
 
@@ -244,8 +263,11 @@ def simulate_metrics(
     sample_dt: float = DEFAULT_SAMPLE_DT,
     chunk: int = METRICS_CHUNK,
     progress=None,
+    startup: str = "on_bottom",
 ) -> dict[str, np.ndarray]:
     """Metrics (``METRIC_NAMES``, plus ``status``) of a large batch with the fast kernel, in chunks.
+
+    ``startup`` as for :func:`simulate`.
 
     ``progress``, if given, is called with the number of runs finished after each chunk.
     """
@@ -257,7 +279,7 @@ def simulate_metrics(
     chunk = max(1, min(chunk, METRICS_CHUNK_BYTES // per_run))
     for lo in range(0, prob.size, chunk):
         hi = min(lo + chunk, prob.size)
-        state, status, rec, wall = _run_fast(prob, lo, hi, t_end, dt, sample_dt)
+        state, status, rec, wall = _run_fast(prob, lo, hi, t_end, dt, sample_dt, startup)
         m = _pack(prob, lo, hi, rec, status, state, wall, sample_dt).metrics(dt_window=t_end)
         for name in METRIC_NAMES:
             out[name][lo:hi] = m[name]
@@ -278,7 +300,8 @@ def _horizon(prob: Problem, t_end: float | None) -> float:
     return float(t_end)
 
 
-def _run_reference(prob: Problem, t_end: float, sample_dt: float, rtol: float) -> Trajectories:
+def _run_reference(prob: Problem, t_end: float, sample_dt: float, rtol: float, startup: str = "on_bottom",
+                   dt: float = DEFAULT_DT) -> Trajectories:
     from .reference import FrictionSpec, ReferenceModel, held_inputs, integrate
 
     n = prob.model.n_dof
@@ -287,13 +310,13 @@ def _run_reference(prob: Problem, t_end: float, sample_dt: float, rtol: float) -
     rec = np.empty((prob.size, n_rec + 1, kernel.N_OUT))
     finals = np.empty((prob.size, kernel.n_state(n)))
     status = np.zeros(prob.size, dtype=np.int8)
+    starts, _, _ = start_states(prob, 0, prob.size, startup, dt)
     t0 = time.perf_counter()
     for b, (sc, co) in enumerate(zip(prob.scenarios, prob.controllers, strict=True)):
         fric = FrictionSpec.from_law(prob.law, sc.wob_kn, co.dynamic_wob)
         ref = ReferenceModel(prob.model, prob.law.stick_threshold, fric)
         inp = held_inputs(sc, co, prob.actuators)
-        y0, _, _ = initial_state(n, sc.initial_rpm, wob_ref=sc.wob_ref)
-        sol = integrate(ref, y0[0], 0.0, t_eval[-1], inp, t_eval=t_eval, rtol=rtol)
+        sol = integrate(ref, starts[b], 0.0, t_eval[-1], inp, t_eval=t_eval, rtol=rtol)
         for k in range(sol.t.size):
             o = ref.outputs(sol.t[k], sol.y[:, k], inp)
             rec[b, k] = [o[name] for name in kernel.OUTPUT_NAMES]
