@@ -161,6 +161,18 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
     order (each only if randomized): WOB_ref, w_ref, initial rpm, the friction factors of a1, a2, beta, the
     factors of the torque and WOB lags; then the noise key (only with `sensor_noise` > 0).
 
+    With `startup="off_bottom"` the episode starts where a driller's start-up ends instead (the scripted
+    procedure of :mod:`drill_env.startup`, run with the episode's draws): from rest off bottom (WOB = 0, a
+    free bit), the drive's PI speed loop (K_p = 675 N m s, K_i = 175 N m, Table 3 at 120 kN; torque within
+    +-T_max) spins the string up to w_ref until table and bit are within 1 % of it for 2 s; then the WOB is
+    set down to WOB_ref at the drawworks' 10 kN/s (through the hook load's lag on the rig) while the speed
+    loop holds. t = 0 is the end of the set-down: every node's angle and speed, the bit's stick/slip phase
+    and the actuator states are the procedure's, the angles shifted by a rigid rotation so that the angle
+    error (channel 3) continues the speed loop's integrator; `initial_rpm` is unused (reported as 0). The
+    reset `info` adds the procedure's phases and summary (`drill_env.startup.STARTUP_INFO_NAMES`:
+    `startup_spinup_s`, `startup_setdown_s`, `startup_duration_s`, end speeds and WOB of each phase, the
+    largest WOB rate, ...). J and the reward count from the agent's first step, as for the paper's start.
+
     ## Episode End
 
     * Truncation: at the horizon `t_end` (100 s = 10 000 ticks by default), by the env itself, for any
@@ -176,7 +188,8 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
                    torque_penalty=0.0, wob_penalty=0.0, randomize=None, friction_source="eq6",
                    torque_lag_s=0.0, torque_slew_knm_s=inf, wob_lag_s=0.0, wob_slew_kn_s=inf,
                    sensor_noise=0.0, sensor_delay_ticks=None, sensor_delay_s=None,
-                   friction_factors=(1.0, 1.0, 1.0), string_length_m=3000.0, render_mode=None)
+                   friction_factors=(1.0, 1.0, 1.0), string_length_m=3000.0, startup="on_bottom",
+                   render_mode=None)
     ```
 
     | Argument             | Meaning                                            | Allowed    | v0   | Rig-v0 |
@@ -201,6 +214,7 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
     | `sensor_delay_s`     | the same in s, rounded up to ticks (not with ticks)| [0, 10]    |      | 0.02   |
     | `friction_factors`   | nominal factors of a1, a2, beta (eq. 2 / 6)        | [0.5, 2]   | 1    | 1      |
     | `string_length_m`    | drillstring length L, m (Table 1: 3000)            | [1000, 1e4]| 3000 | 3000   |
+    | `startup`            | "on_bottom" (section 4.1) or "off_bottom" (above)  |            | on   | on     |
     | `randomize`          | domain randomization (below)                       |            | None | below  |
 
     * `randomize`: None or a dict with any of `wob_kn: (lo, hi)`, `rpm: (lo, hi)`, `initial_rpm: (lo, hi)`
