@@ -348,3 +348,14 @@ def test_simulate_off_bottom_reference_integrator_from_the_same_state():
     assert fast["omega_bit"][0, 0] == ref["omega_bit"][0, 0]
     assert np.max(np.abs(fast["omega_bit"] - ref["omega_bit"])) < 1e-3
     assert math.isfinite(float(fast.metrics()["J"][0]))
+
+
+def test_deterministic_procedure_is_cached_across_resets():
+    from drill_env.startup import _off_bottom_cached
+
+    env = gym.make("DrillString-v0", startup="off_bottom", wob_kn=110.0)
+    before = _off_bottom_cached.cache_info()
+    env.reset(seed=0)
+    env.reset(seed=1)
+    after = _off_bottom_cached.cache_info()
+    assert after.misses == before.misses and after.hits == before.hits + 2
