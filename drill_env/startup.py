@@ -66,8 +66,9 @@ SPEED_LOOP_KI = 175.0
 BRAKING = True
 #: Spin-up steady criterion: table and bit speed within 1 % of w_ref ...
 STEADY_TOL_FRAC = 0.01
-#: ... for 2 s (two periods of the lowest table-held mode would be 16 s; 2 s is the settled-drive check
-#: a driller makes on the rpm display before tagging bottom, a documented choice).
+#: ... for 2 s: a documented choice, a quarter of the period of the lowest table-held mode (7.9 s, the
+#: physics notes), so that a passing oscillation of the bit does not count as steady (measured: 20.3 s of
+#: spin-up at 100 rpm on v0, reported as ``startup_spinup_s``).
 STEADY_HOLD_S = 2.0
 #: Cap on the spin-up, s (the closed loop settles in ~4 / (zeta w_n) = 14 s).
 SPINUP_MAX_S = 60.0
