@@ -61,7 +61,8 @@ import numpy as np
 
 from drill_env import kernel
 from drill_env.params import LIMITS, Actuators, BitRockLaw, Controller, Limit, Scenario, as_dict
-from drill_env.simulate import DEFAULT_DT, initial_state, make_problem
+from drill_env.simulate import DEFAULT_DT, initial_state, make_problem, start_states
+from drill_env.startup import check_startup
 
 from .policies import DynamicWOBPolicy, PIPolicy
 
@@ -232,10 +233,13 @@ def _deviation_now(sp, state, phase, t, ctrl, law, w_ref) -> np.ndarray:
 def branch_and_bound(scenario: Scenario, pts: np.ndarray, law: BitRockLaw = EQ6, *, torque_max_knm: float = 40.0,
                      wob_offset_frac: float = 0.2, dynamic: bool = False, dt: float = DEFAULT_DT,
                      segment_s: float = 5.0, n_probe: int | None = None, bound: float = math.inf,
-                     actuators: Actuators | None = None) -> tuple[np.ndarray, dict[str, float]]:
+                     actuators: Actuators | None = None, startup: str = "on_bottom"
+                     ) -> tuple[np.ndarray, dict[str, float]]:
     """J of eq. (5) of every point that could be the optimum (inf for the points bounded out), exact.
 
     ``bound``: a J known to be reachable (an upper bound on the optimum from an earlier search), or inf.
+    ``startup``: ``"on_bottom"`` (the paper's start) or ``"off_bottom"`` (t = 0 at the end of the off-bottom
+    procedure, :mod:`drill_env.startup`, as the env with ``startup="off_bottom"`` starts).
 
     Returns (J per point, stats). The J of a finished point equals :func:`drill_env.simulate.simulate_metrics`'s
     (the same samples, t = 0 included, trapezoidal rule over the horizon).
@@ -249,7 +253,10 @@ def branch_and_bound(scenario: Scenario, pts: np.ndarray, law: BitRockLaw = EQ6,
         raise ValueError(f"t_end = {t_end!r} s must be a whole multiple of the kernel step dt = {dt} s")
     seg = max(1, min(n_total, round(segment_s / dt)))
     w_ref = scenario.omega_ref
-    state, phase, t = initial_state(sp.n_dof, np.full(n, scenario.initial_rpm), wob_ref=scenario.wob_ref)
+    if startup == "on_bottom":
+        state, phase, t = initial_state(sp.n_dof, np.full(n, scenario.initial_rpm), wob_ref=scenario.wob_ref)
+    else:
+        state, phase, t = start_states(prob, 0, n, startup, dt)
     status = np.zeros(n, dtype=np.int8)
     ctrl, lawr = prob.ctrl, prob.law_rows
     x0 = _deviation_now(sp, state, phase, t, ctrl, lawr, w_ref)
@@ -328,7 +335,7 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
          grid: Grid | None = None, initial_rpm: float = 70.0, t_end: float = 100.0, torque_max_knm: float = 40.0,
          wob_offset_frac: float = 0.2, actuators: Actuators | None = None, dt: float = DEFAULT_DT,
          segment_s: float = 5.0, refine: bool = True, published: bool = True, cache: bool = True,
-         cache_path: Path | str | None = None, log=None) -> TunedGains:
+         cache_path: Path | str | None = None, log=None, startup: str = "on_bottom") -> TunedGains:
     """The best PI (``dynamic=False``) or dynamic-WOB gains for the scenario (module docstring).
 
     Searched: the ``grid`` (its optimum is exactly a full sweep's); with ``published``, the paper's gains for
@@ -336,6 +343,8 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
     lattice within one grid cell of the grid's optimum (9 x 9 in K_p, K_i, 3 in K_w). The least J wins.
     ``actuators``: the top-drive / hook-load dynamics of the env (default: ideal, as ``DrillString-v0``).
     ``cache``: read and write the on-disk cache (``cache_path`` overrides :func:`cache_dir`).
+    ``startup``: the episode start the gains are tuned on (:func:`branch_and_bound`; off bottom the cache key
+    names it, on bottom the key is unchanged).
     """
     scenario = Scenario(wob_kn=float(wob_kn), rpm=float(rpm), initial_rpm=float(initial_rpm), t_end=float(t_end))
     torque_max_knm, wob_offset_frac = float(torque_max_knm), float(wob_offset_frac)
@@ -351,6 +360,8 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
     act = actuation(scenario, wob_offset_frac, dynamic, actuators)
     settings = _settings(scenario, grid, law, torque_max_knm, wob_offset_frac, dynamic, dt, segment_s, act)
     settings.update(refine=bool(refine), published=bool(published))
+    if check_startup(startup) != "on_bottom":
+        settings["startup"] = startup
     key = cache_key(settings)
     folder = Path(cache_path) if cache_path is not None else cache_dir()
     path = folder / f"{'dynwob' if dynamic else 'pi'}-{key}.json"
@@ -360,7 +371,7 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
             return cached
     t0 = time.perf_counter()
     kw = {"torque_max_knm": torque_max_knm, "wob_offset_frac": wob_offset_frac, "dynamic": dynamic, "dt": dt,
-          "segment_s": segment_s, "actuators": act}
+          "segment_s": segment_s, "actuators": act, "startup": startup}
     pts = grid.points()
     n_grid = len(pts)
     extra = published_candidates(wob_kn, rpm, dynamic) if published else np.zeros((0, 3))
@@ -468,7 +479,7 @@ def _nominal(env) -> dict[str, float]:
     cfg = env.unwrapped.config
     return {"wob_kn": cfg.wob_kn, "rpm": cfg.rpm, "initial_rpm": cfg.initial_rpm, "t_end": cfg.t_end,
             "torque_max_knm": cfg.torque_max_knm, "wob_offset_frac": cfg.wob_offset_frac,
-            "actuators": cfg.actuators}
+            "actuators": cfg.actuators, "startup": cfg.startup}
 
 
 def env_law(env) -> BitRockLaw:

@@ -15,7 +15,7 @@ from drill_env.fe import assemble
 from drill_env.metrics import compute
 from drill_env.params import Actuators, BitRockLaw, Controller, DrillString, Scenario
 from drill_env.reference import FrictionSpec, HeldInputs, ReferenceModel, integrate
-from drill_env.simulate import law_row, simulate
+from drill_env.simulate import law_row, simulate, simulate_metrics
 from drill_env.startup import (
     SETDOWN_RATE_KN_S,
     SPEED_LOOP_KI,
@@ -359,3 +359,17 @@ def test_deterministic_procedure_is_cached_across_resets():
     env.reset(seed=1)
     after = _off_bottom_cached.cache_info()
     assert after.misses == before.misses and after.hits == before.hits + 2
+
+
+def test_tuning_scores_gains_on_the_off_bottom_start():
+    """baselines.tuning's branch and bound off bottom = simulate_metrics off bottom (same start states)."""
+    from baselines.tuning import EQ6, branch_and_bound
+
+    sc = Scenario(wob_kn=120.0, t_end=20.0)
+    pts = np.array([[675.0, 175.0, 0.0], [500.0, 100.0, 0.0], [300.0, 300.0, 0.0]])
+    J, _ = branch_and_bound(sc, pts, EQ6, startup="off_bottom")
+    ctrls = [Controller(kp=a, ki=b, kw_kns=c, torque_min=0.0, torque_max=40e3) for a, b, c in pts]
+    m = simulate_metrics(sc, ctrls, law=EQ6, startup="off_bottom")
+    np.testing.assert_allclose(J, m["J"], rtol=1e-12)
+    on, _ = branch_and_bound(sc, pts, EQ6)
+    assert not np.allclose(on, J)
