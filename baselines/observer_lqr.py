@@ -205,16 +205,20 @@ class Design:
     closed_loop: np.ndarray  #: eigenvalues of the LQR closed loop on its design model
 
 
-def design(model: StringModel, omega_ref: float, wob_ref: float, *, torque_weight: float, integral_weight: float,
-           observer_ratio: float, torque_lag_s: float = 0.0, coeffs=None) -> Design:
-    """LQR (cost (2)) and Kalman gains at the operating point (module docstring)."""
+def linearised(model: StringModel, slope: float) -> np.ndarray:
+    """Continuous slip A (2n, 2n) with the bit torque linearised, T_b ~ T_b0 + c e_n (c = ``slope``)."""
+    n = model.n
+    return model.a_cont + slope * np.outer(model.b_bit, np.eye(2 * n)[2 * n - 1])
+
+
+def lqr_gain(model: StringModel, omega_ref: float, slope: float, *, torque_weight: float, integral_weight: float,
+             torque_lag_s: float = 0.0) -> tuple[np.ndarray, float, float, np.ndarray]:
+    """(K on [x, e], K on the applied torque, K z_ss(1 N m), closed-loop eigenvalues) of cost (2)."""
     from scipy.linalg import solve_discrete_are
 
     n, h = model.n, model.h
-    c = bit_slope(omega_ref, wob_ref, coeffs)
     t_ref = model.impedance * omega_ref
-    # linearised slip model: -T_b -> -c e_n (the constant part is carried by T_ss)
-    a_lin = model.a_cont + c * np.outer(model.b_bit, np.eye(2 * n)[2 * n - 1])
+    a_lin = linearised(model, slope)
     nx = 2 * n
     if torque_lag_s > 0.0:  # the top drive's lag as a state: T_a' = (T_cmd - T_a) / tau
         a_d = np.zeros((nx + 1, nx + 1))
@@ -227,31 +231,35 @@ def design(model: StringModel, omega_ref: float, wob_ref: float, *, torque_weigh
     phi, gam = _zoh(a_d, b_d[:, None], h)
     nd = phi.shape[0]
     # scaled coordinates: angles per (w_ref 1 s), speeds per w_ref, torques per T_ref
-    scale = np.concatenate([np.full(n, omega_ref), np.full(n, omega_ref), np.full(nd - nx, t_ref)])
+    scale = np.concatenate([np.full(nx, omega_ref), np.full(nd - nx, t_ref)])
     phi_s = phi * (1.0 / scale)[:, None] * scale[None, :]
     gam_s = gam * t_ref / scale[:, None]
     q = np.zeros(nd)
-    q[n:nx] = SPEED_REGULARISATION
-    q[nx - 1] = 1.0
-    q[0] = integral_weight
-    if nd > nx:
-        q[nx] = SPEED_REGULARISATION
+    q[n:] = SPEED_REGULARISATION  # the other speeds (and the applied torque)
+    q[nx - 1] = 1.0  # the bit speed deviation
+    q[0] = integral_weight  # the table angle deviation
     r = np.array([[torque_weight]])
     p = solve_discrete_are(phi_s, gam_s, np.diag(q), r)
     k_s = np.linalg.solve(r + gam_s.T @ p @ gam_s, gam_s.T @ p @ phi_s)[0]
     k = t_ref * k_s / scale
     closed = np.linalg.eigvals(phi - gam @ k[None, :])
-    gain, gain_lag = k[:nx], (float(k[nx]) if nd > nx else 0.0)
-    gain_ss = float(gain[:n] @ model.static_twist)
-    # Kalman gains on y = [x_0, e_0] (scaled coordinates again; d is already in T_ref units)
-    nz = nx + 1
-    zs = np.concatenate([np.full(n, omega_ref), np.full(n, omega_ref), [1.0]])
-    a_lin_d, g_lin = _zoh(a_lin, np.stack([model.b_table, model.b_bit], axis=1), h)
+    gain = k[:nx]
+    return gain, (float(k[nx]) if nd > nx else 0.0), float(gain[:n] @ model.static_twist), closed
+
+
+def kalman_gains(model: StringModel, omega_ref: float, slope: float, *,
+                 observer_ratio: float) -> tuple[np.ndarray, np.ndarray]:
+    """Steady-state posterior Kalman gains (slip, stick), each (2n + 1, 2) on y = [x_0, e_0] in SI."""
+    n, h = model.n, model.h
+    nx, nz = 2 * n, 2 * n + 1
+    t_ref = model.impedance * omega_ref
+    zs = np.concatenate([np.full(nx, omega_ref), [1.0]])  # scaled coordinates; d is already in T_ref units
+    a_lin_d, g_lin = _zoh(linearised(model, slope), np.stack([model.b_table, model.b_bit], axis=1), h)
     phi_k = np.eye(nz)
     phi_k[:nx, :nx] = a_lin_d
     phi_k[:nx, nx] = g_lin[:, 1] * t_ref  # d enters as a bit torque
     phi_k = phi_k / zs[:, None] * zs[None, :]
-    gw = np.zeros((nz, 3))
+    gw = np.zeros((nz, 3))  # process noise: table torque, bit torque (T_ref units), the drift of d
     gw[:nx, 0] = g_lin[:, 0] * t_ref
     gw[:nx, 1] = g_lin[:, 1] * t_ref
     gw[nx, 2] = 1.0
@@ -265,16 +273,23 @@ def design(model: StringModel, omega_ref: float, wob_ref: float, *, torque_weigh
     # stick: the held bit speed and the offset are known; filter the rest
     keep = np.array([i for i in range(nz) if i not in (nx - 1, nx)])
     phi_st = model.phi_stick / zs[:, None] * zs[None, :]
-    gst = np.zeros((nz, 1))
-    gst[:, 0] = model.g_table_stick * t_ref / zs
-    qs = (observer_ratio * PROCESS_TABLE) ** 2 * (gst @ gst.T)
-    qs = qs + 1e-12 * np.eye(nz)
+    gst = (model.g_table_stick * t_ref / zs)[:, None]
+    qs = (observer_ratio * PROCESS_TABLE) ** 2 * (gst @ gst.T) + 1e-12 * np.eye(nz)
     l_st = np.zeros((nz, 2))
     l_st[keep] = _kalman(phi_st[np.ix_(keep, keep)], cm[:, keep], qs[np.ix_(keep, keep)], rn)
-    l_stick = l_st * zs[:, None]
     # the gains act on measurements in SI: y_s = y / w_ref for both channels (angle per w_ref 1 s)
-    return Design(gain=gain, gain_lag=gain_lag, gain_ss=gain_ss, kalman_slip=l_slip / omega_ref,
-                  kalman_stick=l_stick / omega_ref, slope=c, closed_loop=closed)
+    return l_slip / omega_ref, l_st * zs[:, None] / omega_ref
+
+
+def design(model: StringModel, omega_ref: float, wob_ref: float, *, torque_weight: float, integral_weight: float,
+           observer_ratio: float, torque_lag_s: float = 0.0, coeffs=None) -> Design:
+    """LQR (cost (2)) and Kalman gains at the operating point (module docstring)."""
+    c = bit_slope(omega_ref, wob_ref, coeffs)
+    gain, gain_lag, gain_ss, closed = lqr_gain(model, omega_ref, c, torque_weight=torque_weight,
+                                               integral_weight=integral_weight, torque_lag_s=torque_lag_s)
+    l_slip, l_stick = kalman_gains(model, omega_ref, c, observer_ratio=observer_ratio)
+    return Design(gain=gain, gain_lag=gain_lag, gain_ss=gain_ss, kalman_slip=l_slip, kalman_stick=l_stick,
+                  slope=c, closed_loop=closed)
 
 
 def _kalman(phi: np.ndarray, c: np.ndarray, q: np.ndarray, r: np.ndarray) -> np.ndarray:
@@ -313,7 +328,8 @@ class ObserverLQRPolicy(SurfacePolicy):
         self.torque_slew = float(torque_slew_knm_s) * 1e3
         self.sensor_delay_ticks = int(LIMITS["sensor_delay_ticks"].check("sensor_delay_ticks", sensor_delay_ticks))
         self.model = string_model(self.string, self.control_dt)
-        self._designs: dict[tuple, Design] = {}
+        self._lqr: dict[tuple, tuple] = {}
+        self._kf: dict[tuple, tuple] = {}
         self._n = -1
 
     @classmethod
@@ -339,16 +355,22 @@ class ObserverLQRPolicy(SurfacePolicy):
         return np.array(TABLE2_FRICTION[round(wob_ref * 1e-3, 6)])
 
     def design_for(self, omega_ref: float, wob_ref: float, row: int = 0) -> Design:
-        """The (cached) design of batch row ``row``'s knobs at (w_ref rad/s, WOB_ref N)."""
+        """The design of batch row ``row``'s knobs at (w_ref rad/s, WOB_ref N); its LQR and Kalman parts are
+        cached separately (a knob grid shares the Kalman gains of one observer_ratio)."""
         kn = self.knobs(row)
-        key = (round(omega_ref, 9), round(wob_ref, 6), *kn.values())
-        d = self._designs.get(key)
-        if d is None:
-            d = design(self.model, omega_ref, wob_ref, torque_weight=kn["torque_weight"],
-                       integral_weight=kn["integral_weight"], observer_ratio=kn["observer_ratio"],
-                       torque_lag_s=self.torque_lag_s, coeffs=self._coeffs(wob_ref))
-            self._designs[key] = d
-        return d
+        op = (round(omega_ref, 9), round(wob_ref, 6))
+        c = bit_slope(omega_ref, wob_ref, self._coeffs(wob_ref))
+        kl = (*op, kn["torque_weight"], kn["integral_weight"])
+        if kl not in self._lqr:
+            self._lqr[kl] = lqr_gain(self.model, omega_ref, c, torque_weight=kn["torque_weight"],
+                                     integral_weight=kn["integral_weight"], torque_lag_s=self.torque_lag_s)
+        kk = (*op, kn["observer_ratio"])
+        if kk not in self._kf:
+            self._kf[kk] = kalman_gains(self.model, omega_ref, c, observer_ratio=kn["observer_ratio"])
+        gain, gain_lag, gain_ss, closed = self._lqr[kl]
+        l_slip, l_stick = self._kf[kk]
+        return Design(gain=gain, gain_lag=gain_lag, gain_ss=gain_ss, kalman_slip=l_slip, kalman_stick=l_stick,
+                      slope=c, closed_loop=closed)
 
     def reset_rows(self, rows: np.ndarray, s: Surface, n: int) -> None:
         nz = 2 * self.model.n + 1
@@ -473,5 +495,5 @@ class ObserverLQRPolicy(SurfacePolicy):
         return cmd, wob
 
 
-__all__ = ["ObserverLQRPolicy", "StringModel", "Design", "string_model", "design", "bit_torque", "bit_slope",
-           "DEFAULT_KNOBS", "KNOB_LIMITS"]
+__all__ = ["ObserverLQRPolicy", "StringModel", "Design", "string_model", "design", "lqr_gain", "kalman_gains",
+           "linearised", "bit_torque", "bit_slope", "DEFAULT_KNOBS", "KNOB_LIMITS"]
