@@ -9,7 +9,11 @@
 * ``softspeed`` -- SoftSpeed impedance-tuned PI, :mod:`baselines.softspeed` (``impedance_factor``,
   ``frequency_factor``);
 * ``ztorque`` -- Z-Torque / soft torque, :mod:`baselines.ztorque` (``impedance_factor``, ``highpass_factor``,
-  ``lowpass_rad_s``, ``speed_bandwidth_rad_s``, ``max_correction``).
+  ``lowpass_rad_s``, ``speed_bandwidth_rad_s``, ``max_correction``);
+* ``observer-lqr`` -- Kalman filter + scheduled LQR on the FE model, :mod:`baselines.observer_lqr`
+  (``torque_weight``, ``integral_weight``, ``observer_ratio``, ``kw``);
+* ``observer-lqr-tuned`` -- its knobs tuned for the env's nominal scenario through the env
+  (:mod:`baselines.observer_lqr_tuning`; ``grid``, ``cache``, ``log``).
 
 Every baseline also takes ``delay_compensation``.
 
@@ -24,6 +28,8 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from .observer_lqr import ObserverLQRPolicy
+from .observer_lqr_tuning import tuned_observer_lqr
 from .policies import DynamicWOBPolicy, PIPolicy, paper_gains
 from .softspeed import SoftSpeedPolicy
 from .tuning import tuned_dynwob, tuned_pi
@@ -58,6 +64,10 @@ def _ztorque(env, **params):
     return ZTorquePolicy.for_env(env, **params)
 
 
+def _observer_lqr(env, **params):
+    return ObserverLQRPolicy.for_env(env, **params)
+
+
 #: name -> (factory(env, **params) -> policy, allowed parameter names)
 BASELINES: dict[str, Callable[..., Any]] = {
     "pi": _pi,
@@ -67,6 +77,8 @@ BASELINES: dict[str, Callable[..., Any]] = {
     "dynwob-tuned": tuned_dynwob,
     "softspeed": _softspeed,
     "ztorque": _ztorque,
+    "observer-lqr": _observer_lqr,
+    "observer-lqr-tuned": tuned_observer_lqr,
 }
 
 PARAMETERS: dict[str, tuple[str, ...]] = {
@@ -78,6 +90,8 @@ PARAMETERS: dict[str, tuple[str, ...]] = {
     "softspeed": ("impedance_factor", "frequency_factor", "delay_compensation"),
     "ztorque": ("impedance_factor", "highpass_factor", "lowpass_rad_s", "speed_bandwidth_rad_s", "max_correction",
                 "delay_compensation"),
+    "observer-lqr": ("torque_weight", "integral_weight", "observer_ratio", "kw"),
+    "observer-lqr-tuned": ("grid", "cache", "log"),
 }
 
 
@@ -112,6 +126,14 @@ def describe(name: str, policy) -> str:
         return (f"Z-Torque: Z_g = {f(policy.z_gain)} N m s ({f(policy.impedance_factor)} Z), band-pass "
                 f"{f(policy.omega_c)}-{f(policy.omega_lp)} rad/s, speed loop K_ps = {f(policy.kps)} N m s, "
                 f"K_is = {f(policy.kis)} N m, correction <= {f(policy.max_correction)} w_ref")
+    if isinstance(policy, ObserverLQRPolicy):
+        s = (f"observer + LQR: torque weight r = {f(policy.torque_weight)}, integral weight q_i = "
+             f"{f(policy.integral_weight)}, observer noise ratio {f(policy.observer_ratio)}, K_w = {f(policy.kw)} "
+             f"kN s/rad on the estimated bit speed")
+        tuning = getattr(policy, "tuning", None)
+        if tuning is not None:
+            s += f" (tuned: env J = {100 * tuning.J:.2f} %{', cached' if tuning.from_cache else ''})"
+        return s
     s = f"K_p = {f(policy.kp)} N m s, K_i = {f(policy.ki)} N m"
     if isinstance(policy, DynamicWOBPolicy):
         s += f", K_w = {f(policy.kw_kns)} kN s/rad"

@@ -189,7 +189,8 @@ def test_ztorque_highpass_above_nyquist_at_a_coarse_tick():
 
 def test_registry_names_and_bad_names():
     env = gym.make("DrillString-v0", wob_kn=120.0)
-    assert set(BASELINES) == {"pi", "dynwob", "fig6", "pi-tuned", "dynwob-tuned", "softspeed", "ztorque"}
+    assert set(BASELINES) == {"pi", "dynwob", "fig6", "pi-tuned", "dynwob-tuned", "softspeed", "ztorque",
+                              "observer-lqr", "observer-lqr-tuned"}
     for name in ("pi", "dynwob", "fig6", "softspeed", "ztorque"):
         pol = make_baseline(name, env)
         act, _ = pol.predict(env.reset(seed=0)[0])
