@@ -51,6 +51,14 @@ z_ss the static twist that carries T_ss down the string (x_0 = 0, e = 0). The ga
 operating point: K and the Kalman gains are recomputed (and cached) for every (w_ref, WOB_ref) an episode
 draws, through the slope c above.
 
+**No reverse rotation.** Rigs forbid the table turning backwards, and the drive can only push (T_t >= 0):
+after a stick the unwinding string can drag a table at zero drive torque backwards. The command is
+therefore never below the torque that holds the estimated table speed at or above ``min_table_rpm``
+(default 0) against the estimated string torque at the top, with the time constant tau_g = 0.2 s
+(:data:`GUARD_TAU_S`, longer than the rig's 80 ms torque lag plus 20 ms delay):
+
+    T_t >= (GJ/L_e)(x_0 - x_1) + M_00 (w_min - w_t_hat) / tau_g                                       (G)
+
 **WOB**: the dynamic WOB of eq. (4) on the *estimated bit* speed, WOB = WOB_ref + K_w (w_b_hat - w_ref),
 clipped to the env's +-``wob_offset_frac`` WOB_ref (K_w = ``kw`` in kN s/rad; 0 holds WOB_ref). It lowers
 the WOB, and with it a2 WOB, while the bit is stuck or slow.
@@ -69,7 +77,15 @@ from typing import Any
 import numpy as np
 
 from drill_env.fe import assemble
-from drill_env.params import EQ6_WOB_RANGE_KN, LIMITS, TABLE2_FRICTION, DrillString, Limit, friction_eq6
+from drill_env.params import (
+    EQ6_WOB_RANGE_KN,
+    LIMITS,
+    RPM_TO_RAD_S,
+    TABLE2_FRICTION,
+    DrillString,
+    Limit,
+    friction_eq6,
+)
 
 from .impedance import characteristic_impedance
 from .policies import Surface, SurfacePolicy, check_param
@@ -86,6 +102,8 @@ DEFAULT_KNOBS = {"torque_weight": 1.0, "integral_weight": 0.01, "observer_ratio"
 #: Relative standard deviations of the observer's noise model (see the module docstring).
 PROCESS_TABLE, PROCESS_BIT, PROCESS_OFFSET = 0.02, 0.1, 0.02
 MEASUREMENT_REL = 0.01
+#: Time constant of the no-reverse guard (G), s: longer than the rig's torque lag and delay.
+GUARD_TAU_S = 0.2
 #: Weight on the speeds the cost (2) does not name (keeps the Riccati problem regular).
 SPEED_REGULARISATION = 1e-6
 
@@ -122,6 +140,8 @@ class StringModel:
     phi_stick: np.ndarray
     g_table_stick: np.ndarray
     impedance: float  #: Z = J_p sqrt(G rho), N m s
+    k_table: float  #: GJ/L_e of the top element, N m/rad
+    inertia_table_node: float  #: M[0, 0], the table node's inertia (J_t + rho J L_e / 3), kg m^2
 
     @property
     def i_bit_speed(self) -> int:
@@ -168,7 +188,8 @@ def string_model(string: DrillString, h: float) -> StringModel:
         n=n, h=h, k_bit=float(fe.element_stiffness[-1]), a_cont=a, b_table=bt, b_bit=bb, static_twist=twist,
         phi_slip=phi_slip, g_table_slip=np.concatenate([g[:, 0], pad]), g_bit_slip=np.concatenate([g[:, 1], pad]),
         phi_stick=phi_stick, g_table_stick=np.concatenate([g_s[:, 0], pad]),
-        impedance=characteristic_impedance(string))
+        impedance=characteristic_impedance(string), k_table=float(fe.element_stiffness[0]),
+        inertia_table_node=float(m[0, 0]))
 
 
 def friction(wob: np.ndarray, coeffs: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -306,6 +327,7 @@ class ObserverLQRPolicy(SurfacePolicy):
     Knobs (floats or arrays of shape (B,)): ``torque_weight`` r, ``integral_weight`` q_i, ``observer_ratio``,
     ``kw`` (kN s/rad). Env settings the design needs (``for_env`` reads them): ``friction_source``,
     ``torque_lag_s`` and ``torque_slew_knm_s`` (the nominal top drive), ``sensor_delay_ticks``.
+    ``min_table_rpm``: the floor of the no-reverse guard (G), rpm.
     """
 
     delay_compensation = False  # the model's own prediction replaces the PI's half-tick correction
@@ -313,7 +335,8 @@ class ObserverLQRPolicy(SurfacePolicy):
     def __init__(self, torque_weight=DEFAULT_KNOBS["torque_weight"], integral_weight=DEFAULT_KNOBS["integral_weight"],
                  observer_ratio=DEFAULT_KNOBS["observer_ratio"], kw=DEFAULT_KNOBS["kw"], *,
                  friction_source: str = "eq6", torque_lag_s: float = 0.0, torque_slew_knm_s: float = math.inf,
-                 sensor_delay_ticks: int = 0, string: DrillString | None = None, **kwargs: Any):
+                 sensor_delay_ticks: int = 0, min_table_rpm: float = 0.0, string: DrillString | None = None,
+                 **kwargs: Any):
         self.string = string or DrillString()
         kwargs.setdefault("inertia_table", self.string.inertia_table)
         super().__init__(**kwargs)
@@ -327,6 +350,8 @@ class ObserverLQRPolicy(SurfacePolicy):
             raise ValueError(f"torque_slew_knm_s = {torque_slew_knm_s!r} is out of range; allowed: (0, inf]")
         self.torque_slew = float(torque_slew_knm_s) * 1e3
         self.sensor_delay_ticks = int(LIMITS["sensor_delay_ticks"].check("sensor_delay_ticks", sensor_delay_ticks))
+        self.min_table_rpm = LIMITS["initial_rpm"].check("min_table_rpm", min_table_rpm)
+        self.min_table_speed = self.min_table_rpm * RPM_TO_RAD_S
         self.model = string_model(self.string, self.control_dt)
         self._lqr: dict[tuple, tuple] = {}
         self._kf: dict[tuple, tuple] = {}
@@ -474,12 +499,19 @@ class ObserverLQRPolicy(SurfacePolicy):
         fb = np.einsum("bi,bi->b", self._gain, z[:, :2 * md.n])
         return t_ss * (1.0 + self._gain_ss + self._gain_lag) - fb - self._gain_lag * self._applied
 
+    def guard(self, s: Surface, z: np.ndarray) -> np.ndarray:
+        """The least table torque that keeps the table turning forward, (G) of the module docstring: N m."""
+        md = self.model
+        string_torque = md.k_table * (z[:, 0] - z[:, 1])  # what the string pulls back on the table
+        omega_t = z[:, md.n] + s.omega_ref
+        return string_torque + md.inertia_table_node * (self.min_table_speed - omega_t) / GUARD_TAU_S
+
     def control(self, s: Surface):
         md = self.model
         self._correct(s)
         self._wob_now, self._wref_now = s.wob, s.omega_ref
         z, _ = self.estimate()
-        cmd = np.clip(self.feedback(s, z), 0.0, self.torque_max)
+        cmd = np.clip(np.maximum(self.feedback(s, z), self.guard(s, z)), 0.0, self.torque_max)
         start = self._applied.copy()
         end = self._actuate(cmd)
         self._applied = end
@@ -496,4 +528,4 @@ class ObserverLQRPolicy(SurfacePolicy):
 
 
 __all__ = ["ObserverLQRPolicy", "StringModel", "Design", "string_model", "design", "lqr_gain", "kalman_gains",
-           "linearised", "bit_torque", "bit_slope", "DEFAULT_KNOBS", "KNOB_LIMITS"]
+           "linearised", "bit_torque", "bit_slope", "DEFAULT_KNOBS", "KNOB_LIMITS", "GUARD_TAU_S"]
