@@ -54,8 +54,9 @@ draws, through the slope c above.
 **No reverse rotation.** Rigs forbid the table turning backwards, and the drive can only push (T_t >= 0):
 after a stick the unwinding string can drag a table at zero drive torque backwards. The command is
 therefore never below the torque that holds the estimated table speed at or above ``min_table_rpm``
-(default 0) against the estimated string torque at the top, with the time constant tau_g = 0.2 s
-(:data:`GUARD_TAU_S`, longer than the rig's 80 ms torque lag plus 20 ms delay):
+against the estimated string torque at the top, with the time constant tau_g = 0.2 s (:data:`GUARD_TAU_S`,
+longer than the rig's 80 ms torque lag plus 20 ms delay); the default floor, 5 rpm, is a margin for what (G)
+neglects (the consistent mass's coupling to node 1, damping):
 
     T_t >= (GJ/L_e)(x_0 - x_1) + M_00 (w_min - w_t_hat) / tau_g                                       (G)
 
@@ -104,6 +105,8 @@ PROCESS_TABLE, PROCESS_BIT, PROCESS_OFFSET = 0.02, 0.1, 0.02
 MEASUREMENT_REL = 0.01
 #: Time constant of the no-reverse guard (G), s: longer than the rig's torque lag and delay.
 GUARD_TAU_S = 0.2
+#: The guard's floor, rpm: a margin above zero for what (G) neglects (the mass coupling to node 1, damping).
+DEFAULT_MIN_TABLE_RPM = 5.0
 #: Weight on the speeds the cost (2) does not name (keeps the Riccati problem regular).
 SPEED_REGULARISATION = 1e-6
 
@@ -327,7 +330,7 @@ class ObserverLQRPolicy(SurfacePolicy):
     Knobs (floats or arrays of shape (B,)): ``torque_weight`` r, ``integral_weight`` q_i, ``observer_ratio``,
     ``kw`` (kN s/rad). Env settings the design needs (``for_env`` reads them): ``friction_source``,
     ``torque_lag_s`` and ``torque_slew_knm_s`` (the nominal top drive), ``sensor_delay_ticks``.
-    ``min_table_rpm``: the floor of the no-reverse guard (G), rpm.
+    ``min_table_rpm``: the floor of the no-reverse guard (G), rpm (None: no guard).
     """
 
     delay_compensation = False  # the model's own prediction replaces the PI's half-tick correction
@@ -335,8 +338,8 @@ class ObserverLQRPolicy(SurfacePolicy):
     def __init__(self, torque_weight=DEFAULT_KNOBS["torque_weight"], integral_weight=DEFAULT_KNOBS["integral_weight"],
                  observer_ratio=DEFAULT_KNOBS["observer_ratio"], kw=DEFAULT_KNOBS["kw"], *,
                  friction_source: str = "eq6", torque_lag_s: float = 0.0, torque_slew_knm_s: float = math.inf,
-                 sensor_delay_ticks: int = 0, min_table_rpm: float = 0.0, string: DrillString | None = None,
-                 **kwargs: Any):
+                 sensor_delay_ticks: int = 0, min_table_rpm: float | None = DEFAULT_MIN_TABLE_RPM,
+                 string: DrillString | None = None, **kwargs: Any):
         self.string = string or DrillString()
         kwargs.setdefault("inertia_table", self.string.inertia_table)
         super().__init__(**kwargs)
@@ -350,8 +353,9 @@ class ObserverLQRPolicy(SurfacePolicy):
             raise ValueError(f"torque_slew_knm_s = {torque_slew_knm_s!r} is out of range; allowed: (0, inf]")
         self.torque_slew = float(torque_slew_knm_s) * 1e3
         self.sensor_delay_ticks = int(LIMITS["sensor_delay_ticks"].check("sensor_delay_ticks", sensor_delay_ticks))
-        self.min_table_rpm = LIMITS["initial_rpm"].check("min_table_rpm", min_table_rpm)
-        self.min_table_speed = self.min_table_rpm * RPM_TO_RAD_S
+        self.min_table_rpm = None if min_table_rpm is None else LIMITS["initial_rpm"].check("min_table_rpm",
+                                                                                            min_table_rpm)
+        self.min_table_speed = -math.inf if min_table_rpm is None else self.min_table_rpm * RPM_TO_RAD_S
         self.model = string_model(self.string, self.control_dt)
         self._lqr: dict[tuple, tuple] = {}
         self._kf: dict[tuple, tuple] = {}
@@ -502,6 +506,8 @@ class ObserverLQRPolicy(SurfacePolicy):
     def guard(self, s: Surface, z: np.ndarray) -> np.ndarray:
         """The least table torque that keeps the table turning forward, (G) of the module docstring: N m."""
         md = self.model
+        if self.min_table_rpm is None:
+            return np.full(z.shape[0], -np.inf)
         string_torque = md.k_table * (z[:, 0] - z[:, 1])  # what the string pulls back on the table
         omega_t = z[:, md.n] + s.omega_ref
         return string_torque + md.inertia_table_node * (self.min_table_speed - omega_t) / GUARD_TAU_S
@@ -528,4 +534,5 @@ class ObserverLQRPolicy(SurfacePolicy):
 
 
 __all__ = ["ObserverLQRPolicy", "StringModel", "Design", "string_model", "design", "lqr_gain", "kalman_gains",
-           "linearised", "bit_torque", "bit_slope", "DEFAULT_KNOBS", "KNOB_LIMITS", "GUARD_TAU_S"]
+           "linearised", "bit_torque", "bit_slope", "DEFAULT_KNOBS", "KNOB_LIMITS", "GUARD_TAU_S",
+           "DEFAULT_MIN_TABLE_RPM"]

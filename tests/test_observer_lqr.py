@@ -11,6 +11,7 @@ import pytest
 import drill_env  # noqa: F401  (registers the ids)
 from baselines import PIPolicy
 from baselines.observer_lqr import (
+    DEFAULT_MIN_TABLE_RPM,
     ObserverLQRPolicy,
     _zoh,
     bit_slope,
@@ -156,3 +157,23 @@ def test_tuning_picks_the_least_j_and_is_cached(tmp_path):
     assert again.from_cache and again.knobs == r.knobs
     with pytest.raises(ValueError, match="kw"):
         tune_observer_lqr(env_kwargs, grid={**grid, "kw": (-1.0,)}, cache_path=tmp_path)
+
+
+def test_guard_stops_the_table_turning_backwards():
+    # knobs that wind the string hard at 160 kN: without the guard the unwinding string drags the table
+    # (at zero drive torque) backwards after the start-up stick
+    env = gym.make("DrillString-v0", wob_kn=160.0, t_end=6.0)
+    knobs = {"torque_weight": 0.3, "integral_weight": 0.03, "observer_ratio": 0.1, "kw": 1.5}
+    lowest = {}
+    for floor in (None, DEFAULT_MIN_TABLE_RPM):
+        pol = ObserverLQRPolicy.for_env(env, min_table_rpm=floor, **knobs)
+        obs, info = env.reset(seed=0)
+        low, start = np.inf, True
+        for _ in range(600):
+            act, _ = pol.predict(obs, episode_start=start)
+            start = False
+            obs, _, _, _, info = env.step(act)
+            low = min(low, info["table_rpm"])
+        lowest[floor] = low
+    assert lowest[None] < -10.0
+    assert lowest[DEFAULT_MIN_TABLE_RPM] > 0.0
