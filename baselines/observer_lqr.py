@@ -444,15 +444,19 @@ class ObserverLQRPolicy(SurfacePolicy):
 
     def _predict(self, z: np.ndarray, stuck: np.ndarray, torque: np.ndarray, wob: np.ndarray,
                  omega_ref: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """One tick of the switched model from z with the mean applied torque ``torque`` over it."""
+        """One tick of the switched model from z with the mean applied torque ``torque`` over it (the
+        friction parameters of this tick's measured WOB ``wob``: ``self._fr``)."""
         md = self.model
         ib, io = md.i_bit_speed, md.i_offset
-        t_ref = md.impedance * omega_ref
-        tb = bit_torque(z[:, ib] + omega_ref, wob, self._law_coeffs()) + z[:, io] * t_ref
-        slip = z @ md.phi_slip.T + torque[:, None] * md.g_table_slip + tb[:, None] * md.g_bit_slip
-        stick = z @ md.phi_stick.T + torque[:, None] * md.g_table_stick
-        new = np.where(stuck[:, None], stick, slip)
-        _, a2, _ = friction(wob, self._law_coeffs())
+        a1, a2, beta = self._fr
+        any_stuck = stuck.any()
+        if not any_stuck or not stuck.all():
+            tb = (a1 + (a2 - a1) * np.exp(-beta * np.abs(z[:, ib] + omega_ref))) * wob  # eq. (2), slipping
+            tb += z[:, io] * (md.impedance * omega_ref)
+            new = z @ md.phi_slip.T + torque[:, None] * md.g_table_slip + tb[:, None] * md.g_bit_slip
+        if any_stuck:
+            stick = z @ md.phi_stick.T + torque[:, None] * md.g_table_stick
+            new = stick if stuck.all() else np.where(stuck[:, None], stick, new)
         ts = md.k_bit * (new[:, md.n - 2] - new[:, md.n - 1])  # string torque on the bit
         hold = a2 * wob
         stopped = ~stuck & (new[:, ib] + omega_ref <= 0.0)  # a forward slip ends at w_b = 0 ...
@@ -467,9 +471,9 @@ class ObserverLQRPolicy(SurfacePolicy):
         y0 = -s.angle_error - self._z[:, 0]
         y1 = (s.omega_table - s.omega_ref) - self._z[:, md.n]
         nu = np.stack([y0, y1], axis=1)
-        gain = np.where(self._stuck[:, None, None], self._l_stick, self._l_slip)
+        gain = np.where(self._stuck[:, None, None], self._l_stick, self._l_slip) if self._stuck.any() else self._l_slip
         self._z += np.einsum("bij,bj->bi", gain, nu)
-        _, a2, _ = friction(s.wob, self._law_coeffs())
+        a2 = self._fr[1]
         ts = md.k_bit * (self._z[:, md.n - 2] - self._z[:, md.n - 1])
         self._stuck &= ts <= a2 * s.wob
         self._z[self._stuck, md.i_bit_speed] = -s.omega_ref[self._stuck]
@@ -499,7 +503,8 @@ class ObserverLQRPolicy(SurfacePolicy):
         """The LQR law (3) on the estimate z (deviation coordinates), N m (before the drive's clip)."""
         md = self.model
         t_ref = md.impedance * s.omega_ref
-        t_ss = bit_torque(s.omega_ref, s.wob, self._law_coeffs()) + z[:, md.i_offset] * t_ref
+        a1, a2, beta = self._fr
+        t_ss = (a1 + (a2 - a1) * np.exp(-beta * s.omega_ref)) * s.wob + z[:, md.i_offset] * t_ref
         fb = np.einsum("bi,bi->b", self._gain, z[:, :2 * md.n])
         return t_ss * (1.0 + self._gain_ss + self._gain_lag) - fb - self._gain_lag * self._applied
 
@@ -514,6 +519,7 @@ class ObserverLQRPolicy(SurfacePolicy):
 
     def control(self, s: Surface):
         md = self.model
+        self._fr = friction(s.wob, self._law_coeffs())  # eq. (6) at the measured WOB, for this tick
         self._correct(s)
         self._wob_now, self._wref_now = s.wob, s.omega_ref
         z, _ = self.estimate()

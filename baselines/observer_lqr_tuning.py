@@ -23,6 +23,7 @@ import itertools
 import json
 import time
 from dataclasses import asdict, dataclass, field
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -57,7 +58,9 @@ class TunedKnobs:
     settings: dict[str, Any] = field(default_factory=dict)
 
 
+@lru_cache(maxsize=1)
 def _source_fingerprint() -> str:
+    """sha256 of the design's sources, read once per process (the code that runs is the code that was read)."""
     h = hashlib.sha256()
     here = Path(__file__).parent
     for name in ("observer_lqr.py", "observer_lqr_tuning.py"):
@@ -191,5 +194,7 @@ def tuned_observer_lqr(env, *, grid: dict[str, Any] | None = None, cache: bool =
     pol.tuning = r
     return pol
 
+
+_source_fingerprint()  # read at import: an edit after it cannot label the old code's results
 
 __all__ = ["tune_observer_lqr", "tuned_observer_lqr", "episode_j", "TunedKnobs", "DEFAULT_GRID", "check_grid"]
