@@ -233,4 +233,4 @@ def test_table_cli_marks_the_best_and_scores_through_the_env(tmp_path, capsys):
     assert main(["--policies", "pi", "lqr", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["python -m baselines.table: error: baseline = 'lqr' is not allowed; allowed: pi, dynwob, fig6, "
-                   "pi-tuned, dynwob-tuned, softspeed, ztorque"]
+                   "pi-tuned, dynwob-tuned, softspeed, ztorque, observer-lqr, observer-lqr-tuned"]
