@@ -3,7 +3,7 @@
 Like ``dynwob-tuned`` (:mod:`baselines.tuning`), the design is tuned for the env's *nominal* scenario
 (its ``wob_kn``, ``rpm``, ``initial_rpm``, ``t_end`` kwargs) and then applied to every episode it draws. The
 knobs are searched on a small grid -- the torque weight r, the integral weight q_i, the observer's noise
-ratio and the WOB gain K_w (:data:`DEFAULT_GRID`, 5 x 2 x 4 x 4 = 160 designs) -- then refined around the
+ratio and the WOB gain K_w (:data:`DEFAULT_GRID`, 5 x 3 x 4 x 4 = 240 designs) -- then refined around the
 best (r and q_i by half a grid step each way, K_w by +-0.5 kN s/rad). Unlike the PI it cannot run inside the
 compiled kernel (the observer is a Python policy), so every candidate runs one episode *through the env*
 with the env's own settings: the native vector env steps all candidates together, one batched ``predict``
@@ -35,9 +35,9 @@ from .tuning import cache_dir, cache_key
 CACHE_VERSION = 1
 #: The search grid (knob -> values).
 DEFAULT_GRID: dict[str, tuple[float, ...]] = {
-    "torque_weight": (0.03, 0.1, 0.3, 1.0, 3.0),
-    "integral_weight": (0.01, 0.1),
-    "observer_ratio": (0.1, 0.3, 1.0, 3.0),
+    "torque_weight": (0.01, 0.03, 0.1, 0.3, 1.0),
+    "integral_weight": (0.001, 0.01, 0.1),
+    "observer_ratio": (0.03, 0.1, 0.3, 1.0),
     "kw": (0.0, 1.0, 2.0, 4.0),
 }
 #: Settings of the env that are not part of the tuned scenario.
