@@ -8,8 +8,10 @@ best (r and q_i by half a grid step each way, K_w by +-0.5 kN s/rad). Unlike the
 compiled kernel (the observer is a Python policy), so every candidate runs one episode *through the env*
 with the env's own settings: the native vector env steps all candidates together, one batched ``predict``
 per tick, the policy holding one knob set per row. The rig's actuators, sensor noise and delay are therefore
-seen by the search (randomization is off: the nominal scenario; row i's noise is reset seed i's). The score
-is J of eq. (5) in the env's rectangle rule (the mean of the reward's deviation term); the least J wins.
+seen by the search (``dynwob-tuned``'s kernel search sees the actuators, not the sensors); randomization is
+off (the nominal scenario), and every candidate sees the same noise, that of reset seed :data:`TUNING_SEED`,
+which no evaluation uses. The score is J of eq. (5) in the env's rectangle rule (the mean of the reward's
+deviation term); the least J wins.
 
 **Cached** like the tuned PI: JSON under :func:`baselines.tuning.cache_dir`, keyed by the env settings, the
 grid, the compiled kernel's fingerprint and the sources of this module and :mod:`baselines.observer_lqr`
@@ -40,6 +42,8 @@ DEFAULT_GRID: dict[str, tuple[float, ...]] = {
     "observer_ratio": (0.03, 0.1, 0.3, 1.0),
     "kw": (0.0, 1.0, 2.0, 4.0),
 }
+#: Reset seed of every tuning episode (its sensor noise on the rig): not one of the evaluation's seeds 0, 1, ...
+TUNING_SEED = 1_000_003
 #: Settings of the env that are not part of the tuned scenario.
 _NOT_TUNED = ("randomize",)
 
@@ -81,9 +85,10 @@ def check_grid(grid: dict[str, Any]) -> dict[str, tuple[float, ...]]:
     return out
 
 
-def episode_j(env_kwargs: dict[str, Any], knobs: dict[str, np.ndarray], seed: int = 0) -> np.ndarray:
+def episode_j(env_kwargs: dict[str, Any], knobs: dict[str, np.ndarray], seed: int = TUNING_SEED) -> np.ndarray:
     """J (fraction, the env's rectangle rule) of one episode per row of ``knobs`` (arrays of one length),
-    all rows stepped together through ``DrillString-v0``'s native vector env with ``env_kwargs``."""
+    all rows stepped together through ``DrillString-v0``'s native vector env with ``env_kwargs``, every row
+    reset with the same ``seed`` (the same sensor noise: common random numbers)."""
     import gymnasium as gym
 
     import drill_env  # noqa: F401  (registers the ids)
@@ -92,7 +97,7 @@ def episode_j(env_kwargs: dict[str, Any], knobs: dict[str, np.ndarray], seed: in
     venv = gym.make_vec("DrillString-v0", num_envs=n, **env_kwargs)
     try:
         pol = ObserverLQRPolicy.for_env(venv, **knobs)
-        obs, _ = venv.reset(seed=seed)
+        obs, _ = venv.reset(seed=[int(seed)] * n)
         total = np.zeros(n)
         done = np.zeros(n, dtype=bool)
         start = np.ones(n, dtype=bool)
@@ -197,4 +202,5 @@ def tuned_observer_lqr(env, *, grid: dict[str, Any] | None = None, cache: bool =
 
 _source_fingerprint()  # read at import: an edit after it cannot label the old code's results
 
-__all__ = ["tune_observer_lqr", "tuned_observer_lqr", "episode_j", "TunedKnobs", "DEFAULT_GRID", "check_grid"]
+__all__ = ["tune_observer_lqr", "tuned_observer_lqr", "episode_j", "TunedKnobs", "DEFAULT_GRID", "check_grid",
+           "TUNING_SEED"]
