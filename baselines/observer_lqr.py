@@ -381,7 +381,11 @@ class ObserverLQRPolicy(SurfacePolicy):
     def _coeffs(self, wob_ref: float):
         if self.friction_source != "table2":
             return None
-        return np.array(TABLE2_FRICTION[round(wob_ref * 1e-3, 6)])
+        kn = min(TABLE2_FRICTION, key=lambda k: abs(k - wob_ref * 1e-3))  # the observation is float32
+        if abs(kn - wob_ref * 1e-3) > 1e-3:
+            raise ValueError(f"friction_source = 'table2' needs WOB_ref in {sorted(TABLE2_FRICTION)} kN, got "
+                             f"{wob_ref * 1e-3:.6g} kN")
+        return np.array(TABLE2_FRICTION[kn])
 
     def design_for(self, omega_ref: float, wob_ref: float, row: int = 0) -> Design:
         """The design of batch row ``row``'s knobs at (w_ref rad/s, WOB_ref N); its LQR and Kalman parts are

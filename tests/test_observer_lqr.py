@@ -177,3 +177,14 @@ def test_guard_stops_the_table_turning_backwards():
         lowest[floor] = low
     assert lowest[None] < -10.0
     assert lowest[DEFAULT_MIN_TABLE_RPM] > 0.0
+
+
+def test_table2_law_reaches_the_design():
+    env = gym.make("DrillString-v0", wob_kn=120.0, friction_source="table2", t_end=2.0)
+    pol = make_baseline("observer-lqr", env)
+    r, term = _episode(env, pol)
+    assert not term and np.all(np.isfinite(r))
+    a1, a2, beta = 0.029, 0.079, 0.097  # Table 2 at 120 kN
+    c = pol.design_for(W_REF, 120e3).slope
+    assert c == pytest.approx(-(a2 - a1) * beta * np.exp(-beta * W_REF) * 120e3, rel=1e-12)
+    assert c != pytest.approx(bit_slope(W_REF, 120e3), rel=1e-3)  # not eq. (6)'s
