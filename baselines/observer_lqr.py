@@ -58,7 +58,11 @@ against the estimated string torque at the top, with the time constant tau_g = 0
 longer than the rig's 80 ms torque lag plus 20 ms delay); the default floor, 5 rpm, is a margin for what (G)
 neglects (the consistent mass's coupling to node 1, damping):
 
-    T_t >= (GJ/L_e)(x_0 - x_1) + M_00 (w_min - w_t_hat) / tau_g                                       (G)
+    T_t >= clip((GJ/L_e)(x_0 - x_1), 0, a2 WOB) + M_00 (w_min - w_t_hat) / tau_g                      (G)
+
+The estimated string torque is bounded by what a held bit can resist, a2 WOB: with the friction law off by
+the rig's randomization the estimate can go wrong, and an unbounded (G) then spun the table up itself (one
+randomized 160 kN rig episode ran away to 20 000 bit rpm before the bound).
 
 **WOB**: the dynamic WOB of eq. (4) on the *estimated bit* speed, WOB = WOB_ref + K_w (w_b_hat - w_ref),
 clipped to the env's +-``wob_offset_frac`` WOB_ref (K_w = ``kw`` in kN s/rad; 0 holds WOB_ref). It lowers
@@ -517,7 +521,9 @@ class ObserverLQRPolicy(SurfacePolicy):
         md = self.model
         if self.min_table_rpm is None:
             return np.full(z.shape[0], -np.inf)
-        string_torque = md.k_table * (z[:, 0] - z[:, 1])  # what the string pulls back on the table
+        # what the string pulls back on the table, bounded by what the bit can hold (a2 WOB): a wrong estimate
+        # must not make the guard itself spin the table up
+        string_torque = np.clip(md.k_table * (z[:, 0] - z[:, 1]), 0.0, self._fr[1] * s.wob)
         omega_t = z[:, md.n] + s.omega_ref
         return string_torque + md.inertia_table_node * (self.min_table_speed - omega_t) / GUARD_TAU_S
 

@@ -188,3 +188,19 @@ def test_table2_law_reaches_the_design():
     c = pol.design_for(W_REF, 120e3).slope
     assert c == pytest.approx(-(a2 - a1) * beta * np.exp(-beta * W_REF) * 120e3, rel=1e-12)
     assert c != pytest.approx(bit_slope(W_REF, 120e3), rel=1e-3)  # not eq. (6)'s
+
+
+def test_a_wrong_estimate_cannot_make_the_guard_spin_the_table_up():
+    # a randomized rig draw at 160 kN (friction and lags off the nominal design) where the unbounded guard
+    # of (G) once pushed full torque on a wrong string-torque estimate: the bit ran away past 400 rpm by 24 s
+    rand = {"initial_rpm": (50.0, 90.0), "friction_scale": 0.15, "actuator_scale": 0.3}
+    env = gym.make("DrillStringRig-v0", wob_kn=160.0, randomize=rand, t_end=30.0)
+    pol = ObserverLQRPolicy.for_env(env, torque_weight=0.3, integral_weight=3e-4, observer_ratio=0.3, kw=2.0)
+    obs, info = env.reset(seed=6)
+    top, start = 0.0, True
+    for _ in range(3000):
+        act, _ = pol.predict(obs, episode_start=start)
+        start = False
+        obs, _, _, _, info = env.step(act)
+        top = max(top, info["bit_rpm"])
+    assert top < 300.0
