@@ -171,7 +171,7 @@ def _put(obs, b, j, x, settings, n_obs):
     obs[b, j] = min(max(x, settings[SET_OBS_BOUNDS + j]), settings[SET_OBS_BOUNDS + n_obs + j])
 
 
-@jit
+@jit(_nrt=False)
 def _observe(b, systems, flags, string, settings, sensor_log, obs, fresh):
     """Info channels and observation of system b at its current state (reward columns untouched).
 
@@ -247,13 +247,10 @@ def _observe(b, systems, flags, string, settings, sensor_log, obs, fresh):
             j += 1
 
 
-@jit
-def _tick_range(lo, hi, systems, flags, string, settings, sensor_log, obs):
+@jit(_nrt=False)
+def _tick_range(lo, hi, systems, flags, string, settings, sensor_log, obs, work, rec):
     nd = string.shape[1]
     ne = nd - 1
-    ns = systems.shape[1] - COL_STATE
-    work = np.empty((9, ns))
-    rec = np.empty((0, N_OUT))
     n_trunc = settings[SET_N_TRUNC]
     n_ticks = settings[SET_N_TICKS]
     n_sub = int(settings[SET_N_SUB])
@@ -302,6 +299,12 @@ def _tick_range(lo, hi, systems, flags, string, settings, sensor_log, obs):
         flags[b, FLAG_TRUNCATED] = 1 if ticks >= n_trunc else 0
 
 
+@jit(inline="always")
+def _scratch(systems):
+    """The kernel's work rows and an empty record for one run of :func:`_tick_range`."""
+    return np.empty((9, systems.shape[1] - COL_STATE)), np.empty((0, N_OUT))
+
+
 @jit
 def _first_bad_action(systems, flags):
     for b in range(systems.shape[0]):
@@ -318,7 +321,8 @@ def tick_serial(systems, flags, string, settings, sensor_log, obs):
     bad = _first_bad_action(systems, flags)
     if bad >= 0:
         return bad
-    _tick_range(0, systems.shape[0], systems, flags, string, settings, sensor_log, obs)
+    work, rec = _scratch(systems)
+    _tick_range(0, systems.shape[0], systems, flags, string, settings, sensor_log, obs, work, rec)
     return -1
 
 
@@ -332,7 +336,8 @@ def tick_parallel(systems, flags, string, settings, sensor_log, obs, n_chunks):
     for ch in prange(n_chunks):
         lo = ch * nb // n_chunks
         hi = (ch + 1) * nb // n_chunks
-        _tick_range(lo, hi, systems, flags, string, settings, sensor_log, obs)
+        work, rec = _scratch(systems)
+        _tick_range(lo, hi, systems, flags, string, settings, sensor_log, obs, work, rec)
     return -1
 
 

@@ -218,7 +218,7 @@ def _wob_lagged(c):
     return c[C_WOB_LAGGED] != 0.0
 
 
-@jit
+@jit(_nrt=False)
 def _controls(y, t, c, lw, nd):
     """Applied table torque, applied WOB and the friction parameters at state y.
 
@@ -257,7 +257,7 @@ def _stick_margin(string_torque, wob, a2):
     return abs(string_torque) - a2 * wob
 
 
-@jit
+@jit(_nrt=False)
 def _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
     """dy = f(t, y) for the given phase; returns (T_t, T_b). r, g: scratch of length n_dof."""
     nd = k_el.shape[0] + 1
@@ -313,7 +313,7 @@ def _set_actuators(y, y0, s, cmd_tq, cmd_wob, c, nd):
         y[i] = _lagged(y0[i], cmd_wob, s, c[C_WOB_TAU], c[C_WOB_SLEW])
 
 
-@jit
+@jit(_nrt=False)
 def _rk4(y0, t0, h, phase, c, lw, k_el, m_off, cp, inv, alpha, out, k1, k2, k3, k4, tmp, r, g):
     """One classical RK4 step of the mechanics; actuator states by their exact solution for the commands
     at (y0, t0), held over the step (a digital drive samples its command once per kernel step)."""
@@ -340,7 +340,7 @@ def _rk4(y0, t0, h, phase, c, lw, k_el, m_off, cp, inv, alpha, out, k1, k2, k3, 
     _set_actuators(out, y0, h, cmd_tq, cmd_wob, c, nd)
 
 
-@jit
+@jit(_nrt=False)
 def _event_g(y, t, phase, pslip, c, lw, k_el):
     """Event function: slipping -> p w_b (zero when the bit stops); stuck -> |T| - a2 WOB (> 0 releases)."""
     nd = k_el.shape[0] + 1
@@ -350,7 +350,7 @@ def _event_g(y, t, phase, pslip, c, lw, k_el):
     return _stick_margin(_string_torque(y, k_el), wob, a2)
 
 
-@jit
+@jit(_nrt=False)
 def _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
     """Direction +-1 in which a bit at rest would break free, or 0 if it stays stuck."""
     nd = k_el.shape[0] + 1
@@ -365,7 +365,7 @@ def _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
     return 0
 
 
-@jit
+@jit(_nrt=False)
 def _outputs(y, t, phase, c, lw, k_el, out):
     """The recorded channels (``OUTPUT_NAMES``) of one system at state y into ``out``."""
     nd = k_el.shape[0] + 1
@@ -386,7 +386,7 @@ def _outputs(y, t, phase, c, lw, k_el, out):
     out[O_TWIST] = y[0] - y[nd - 1]
 
 
-@jit
+@jit(_nrt=False)
 def _advance_one(y, phase, t, n_steps, dt, c, lw, k_el, m_off, cp, inv, alpha, rec, rec_every, work):
     """Advance one system by n_steps fixed steps of dt, handling stick/slip events. Returns (phase, t, ok)."""
     ns = y.shape[0]
