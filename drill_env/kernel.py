@@ -105,9 +105,14 @@ prefer_workqueue_threads()  # for every user of the kernel: env, vector env, sim
     C_WOB_LAGGED,
 ) = range(15)
 N_CTRL = 15
-# law columns: constants a1, a2, beta (used when L_USE_FIT == 0), flag, scale factors for the eq. (6) fit
+# law columns: constants a1, a2, beta (used when L_USE_FIT == 0), flag, scale factors for the eq. (6) fit,
+# then the kernel's memo of eq. (6): the last clamped WOB in kN it was evaluated at and its (a1, a2, beta),
+# unscaled (eq. (6) is a pure function of that WOB, so a hit returns the very same numbers; its power costs
+# a fifth of the env tick, and the WOB of a tick's RK4 stages and outputs repeats). Any WOB key outside the
+# fitted range (0, NaN: a fresh row) never hits.
 L_A1, L_A2, L_BETA, L_USE_FIT, L_SCALE_A1, L_SCALE_A2, L_SCALE_BETA = range(7)
-N_LAW = 7
+L_EQ6_WOB_KN, L_EQ6_A1, L_EQ6_A2, L_EQ6_BETA = range(7, 11)
+N_LAW = 11
 # recorded output channels
 (
     O_TIME,
@@ -172,12 +177,6 @@ _friction_eq6 = jit(inline="always")(friction_eq6)  # the one eq. (6)
 
 
 @jit(inline="always")
-def _eq6(wob_kn):
-    """Eq. (6) at the WOB clamped to its fitted range."""
-    return _friction_eq6(min(max(wob_kn, _WOB_FIT_LO_KN), _WOB_FIT_HI_KN))
-
-
-@jit(inline="always")
 def _commands(y, t, c, nd):
     """Commanded table torque (eq. 3 + feed-forward, within the rating) and WOB (eq. 4, within [0, max])."""
     wt = y[nd]
@@ -229,10 +228,13 @@ def _controls(y, t, c, lw, nd):
     tq += c[C_TORQUE_LAGGED] * (y[2 * nd + N_ACC] - tq)  # flag 0: the command exactly (the state is finite)
     wob += c[C_WOB_LAGGED] * (y[2 * nd + N_ACC + 1] - wob)
     if lw[L_USE_FIT] != 0.0:
-        a1, a2, beta = _eq6(wob * 1e-3)
-        a1 *= lw[L_SCALE_A1]
-        a2 *= lw[L_SCALE_A2]
-        beta *= lw[L_SCALE_BETA]
+        x = min(max(wob * 1e-3, _WOB_FIT_LO_KN), _WOB_FIT_HI_KN)
+        if x != lw[L_EQ6_WOB_KN]:  # not the memo's WOB (eq. 6 at the WOB clamped to its fitted range)
+            lw[L_EQ6_A1], lw[L_EQ6_A2], lw[L_EQ6_BETA] = _friction_eq6(x)
+            lw[L_EQ6_WOB_KN] = x
+        a1 = lw[L_EQ6_A1] * lw[L_SCALE_A1]
+        a2 = lw[L_EQ6_A2] * lw[L_SCALE_A2]
+        beta = lw[L_EQ6_BETA] * lw[L_SCALE_BETA]
     else:
         a1, a2, beta = lw[L_A1], lw[L_A2], lw[L_BETA]
     return tq, wob, a1, a2, beta
@@ -322,22 +324,25 @@ def _rk4(y0, t0, h, phase, c, lw, k_el, m_off, cp, inv, alpha, out, k1, k2, k3, 
     cmd_tq, cmd_wob = 0.0, 0.0
     if _torque_lagged(c) or _wob_lagged(c):
         cmd_tq, cmd_wob = _commands(y0, t0, c, nd)
+    ia = 2 * nd + N_ACC  # the actuator states: the mid-step ones serve stages 2 and 3, the end ones 4 and out
     _rhs(y0, t0, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
     for i in range(ns):
         tmp[i] = y0[i] + 0.5 * h * k1[i]
     _set_actuators(tmp, y0, 0.5 * h, cmd_tq, cmd_wob, c, nd)
+    act_tq, act_wob = tmp[ia], tmp[ia + 1]
     _rhs(tmp, t0 + 0.5 * h, phase, c, lw, k_el, m_off, cp, inv, alpha, k2, r, g)
     for i in range(ns):
         tmp[i] = y0[i] + 0.5 * h * k2[i]
-    _set_actuators(tmp, y0, 0.5 * h, cmd_tq, cmd_wob, c, nd)
+    tmp[ia], tmp[ia + 1] = act_tq, act_wob
     _rhs(tmp, t0 + 0.5 * h, phase, c, lw, k_el, m_off, cp, inv, alpha, k3, r, g)
     for i in range(ns):
         tmp[i] = y0[i] + h * k3[i]
     _set_actuators(tmp, y0, h, cmd_tq, cmd_wob, c, nd)
+    act_tq, act_wob = tmp[ia], tmp[ia + 1]
     _rhs(tmp, t0 + h, phase, c, lw, k_el, m_off, cp, inv, alpha, k4, r, g)
     for i in range(ns):
         out[i] = y0[i] + h / 6.0 * (k1[i] + 2.0 * k2[i] + 2.0 * k3[i] + k4[i])
-    _set_actuators(out, y0, h, cmd_tq, cmd_wob, c, nd)
+    out[ia], out[ia + 1] = act_tq, act_wob
 
 
 @jit(_nrt=False)

@@ -113,7 +113,7 @@ def ctrl_row(scenario: Scenario, controller: Controller, actuators: Actuators = 
 
 
 def law_row(law: BitRockLaw, wob_kn: float, dynamic_wob: bool) -> np.ndarray:
-    row = np.empty(kernel.N_LAW)
+    row = np.zeros(kernel.N_LAW)  # the eq. (6) memo starts empty (a WOB key of 0 never hits)
     a1, a2, beta = law.coefficients(wob_kn, dynamic_wob)
     row[kernel.L_A1], row[kernel.L_A2], row[kernel.L_BETA] = a1, a2, beta
     row[kernel.L_USE_FIT] = 1.0 if law.uses_fit(wob_kn, dynamic_wob) else 0.0
