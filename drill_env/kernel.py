@@ -541,6 +541,7 @@ def advance(
     (``OUTPUT_NAMES``) are written every ``rec_every`` steps. Systems whose ``status`` is not 0 are skipped.
     """
     nb = state.shape[0]
+    _check_rows(state, ctrl, law)
     set_actuator_flags(ctrl)
     if rec is None or rec_every <= 0:
         rec_arr, rec_every = np.zeros((nb, 0, N_OUT)), 0
@@ -559,6 +560,16 @@ def advance(
                         n_steps, rec_arr, rec_every)
 
 
+def _check_rows(state, ctrl, law) -> None:
+    """The compiled code does not check bounds (and writes the eq. (6) memo into ``law``): refuse rows of
+    the wrong shape with one clear line instead of reading or writing past them."""
+    nb = state.shape[0]
+    for name, a, cols in (("ctrl", ctrl, N_CTRL), ("law", law, N_LAW)):
+        if a.shape != (nb, cols):
+            raise ValueError(f"{name} must have shape ({nb}, {cols}) (kernel.N_{name.upper()} columns per "
+                             f"system), got {a.shape}")
+
+
 def set_actuator_flags(ctrl: np.ndarray) -> np.ndarray:
     """Fill the flag columns of ``ctrl`` rows (shape (N_CTRL,) or (B, N_CTRL)) from their lag and slew
     columns: 1.0 where the actuator has a lag or a slew limit, else 0.0. Returns ``ctrl``."""
@@ -570,6 +581,7 @@ def set_actuator_flags(ctrl: np.ndarray) -> np.ndarray:
 
 def outputs(sp: StringPack, state, phase, t, ctrl, law, out: np.ndarray | None = None) -> np.ndarray:
     """Outputs (``OUTPUT_NAMES``) of every system at its current state, shape (B, N_OUT)."""
+    _check_rows(state, ctrl, law)
     if out is None:
         out = np.empty((state.shape[0], N_OUT))
     _outputs_batch(state, phase, t, ctrl, law, sp.k_el, out)

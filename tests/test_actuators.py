@@ -15,7 +15,8 @@ from drill_env.simulate import ctrl_row, initial_state, simulate
 MODEL = assemble(DrillString())
 SP = kernel.StringPack(MODEL)
 N = MODEL.n_dof
-FREE = np.array([[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]])  # eq. (6) law; with WOB 0 the bit is free
+FREE = np.zeros((1, kernel.N_LAW))  # eq. (6) law; with WOB 0 the bit is free
+FREE[0, kernel.L_USE_FIT:kernel.L_SCALE_BETA + 1] = 1.0
 
 
 def _row(torque_cmd, wob_cmd, act: Actuators, kp=0.0, ki=0.0):
@@ -84,7 +85,7 @@ def test_slew_limits_are_never_exceeded(actions, torque_tau, wob_tau):
                     wob_slew_kn_s=s_wob * 1e-3)
     state, phase, t = initial_state(N, 70.0, wob_ref=120e3)
     status = np.zeros(1, dtype=np.int8)
-    law = np.array([[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]])
+    law = FREE.copy()
     prev = state[0, [kernel.i_torque_applied(N), kernel.i_wob_applied(N)]].copy()
     for a_tq, a_wob in actions:
         ctrl = _row(40e3 * a_tq, 120e3 * (1.0 + 0.2 * a_wob), act)

@@ -81,7 +81,8 @@ def test_piecewise_constant_inputs_tick_by_tick(use_fit):
     rng = np.random.default_rng(7)
     tick, n_free, n_checked = 0.1, 290, 40
     fric = FrictionSpec(0.029, 0.079, 0.097, use_fit)
-    law = np.array([[0.029, 0.079, 0.097, float(use_fit), 1.0, 1.0, 1.0]])
+    law = np.zeros((1, kernel.N_LAW))
+    law[0, :7] = 0.029, 0.079, 0.097, float(use_fit), 1.0, 1.0, 1.0  # L_A1 .. L_SCALE_BETA
     ref = ReferenceModel(model, 1e-4, fric)
     state, phase, t = initial_state(n, 70.0)
     status = np.zeros(1, dtype=np.int8)
@@ -156,7 +157,8 @@ def test_actuator_lags_tick_by_tick(torque_tau, torque_slew):
     rng = np.random.default_rng(11)
     tick, n_free, n_checked = 0.1, 80, 100
     fric = FrictionSpec(0.0, 0.0, 0.0, True)
-    law = np.array([[0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0]])
+    law = np.zeros((1, kernel.N_LAW))
+    law[0, :7] = 0.0, 0.0, 0.0, 1.0, 1.0, 1.0, 1.0  # L_A1 .. L_SCALE_BETA
     ref = ReferenceModel(model, 1e-4, fric)
     state, phase, t = initial_state(n, 70.0, wob_ref=120e3)
     status = np.zeros(1, dtype=np.int8)

@@ -54,3 +54,27 @@ def test_simulate_is_bitwise_the_base_commit():
 @pytest.mark.slow
 def test_every_digest_is_the_base_commits():
     assert td.digests() == BASE_A133CD0
+
+
+def test_kernel_refuses_rows_of_the_wrong_width():
+    """The compiled kernel does not check bounds and writes its eq. (6) memo into the law rows: a law or ctrl
+    array of another width is refused with one clear line, not read or written past."""
+    import numpy as np
+
+    from drill_env import kernel
+    from drill_env.batch import string_pack
+    from drill_env.params import BitRockLaw, Controller, Scenario
+    from drill_env.simulate import ctrl_row, initial_state, law_row
+
+    sp = string_pack()
+    state, phase, t = initial_state(sp.n_dof, 70.0, 1, wob_ref=120e3)
+    status = np.zeros(1, dtype=np.int8)
+    ctrl = ctrl_row(Scenario(), Controller())[None, :]
+    law = law_row(BitRockLaw(source="eq6"), 120.0, False)[None, :]
+    with pytest.raises(ValueError, match=r"law must have shape \(1, 11\)"):
+        kernel.advance(sp, state, phase, t, status, ctrl, law[:, :7].copy(), 0.01, 1)
+    with pytest.raises(ValueError, match=r"ctrl must have shape \(1, 15\)"):
+        kernel.outputs(sp, state, phase, t, ctrl[:, :7].copy(), law)
+    kernel.advance(sp, state, phase, t, status, ctrl, law, 0.01, 1)
+    assert law[0, kernel.L_EQ6_WOB_KN] == 120.0  # the memo: eq. (6) at the held WOB, unscaled
+    assert tuple(law[0, kernel.L_EQ6_A1:kernel.L_EQ6_BETA + 1]) == kernel.friction_eq6(120.0)
