@@ -27,6 +27,8 @@ import drill_env  # noqa: E402,F401
 #: The info keys of the commit the digests were recorded at (later keys, e.g. ``cost``, are not hashed).
 INFO_KEYS = ("t", "omega_bit", "omega_table", "torque_table", "torque_bit", "wob", "stuck", "angle_error",
              "twist", "bit_rpm", "table_rpm", "reward_deviation", "reward_torque", "reward_wob")
+#: The kernel state entries of that commit (u, v, the accumulators, the actuators; later entries not hashed).
+BASE_STATE = 2 * 11 + 5
 
 
 def _actions(rng: np.random.Generator, n_steps: int, shape) -> np.ndarray:
@@ -52,7 +54,7 @@ def single(env_id: str, kwargs: dict, seed: int, n_steps: int, fail_at: int | No
         if fail_at is not None and k == fail_at:
             u._batch.state[0, 4] = np.nan
         obs, r, term, trunc, info = env.step(a)
-        _feed(h, obs, [r, term, trunc], [info[k] for k in INFO_KEYS], u._batch.state[0])
+        _feed(h, obs, [r, term, trunc], [info[k] for k in INFO_KEYS], u._batch.state[0, :BASE_STATE])
         if term or trunc:
             obs, info = env.reset()
             _feed(h, obs)
@@ -67,7 +69,7 @@ def vector(env_id: str, n: int, parallel: bool, seed: int, n_steps: int, **kwarg
     _feed(h, obs, [info[k] for k in INFO_KEYS])
     for a in _actions(np.random.default_rng(seed), n_steps, (n, 2)):
         obs, r, term, trunc, info = env.step(a)
-        _feed(h, obs, r, term, trunc, [info[k] for k in INFO_KEYS], b.state, b.phase)
+        _feed(h, obs, r, term, trunc, [info[k] for k in INFO_KEYS], b.state[:, :BASE_STATE], b.phase)
     return h.hexdigest()
 
 

@@ -31,13 +31,30 @@ a fixed RK4 step by re-integration (Illinois regula falsi):
 Friction parameters are per system: constants (Table 2, already scaled) or eq. (6) of the instantaneous
 WOB (clamped to the fitted 60-200 kN) times scale factors.
 
+Anti-reverse drive (off by default: ctrl column ``C_ANTI_REVERSE`` = 1 turns it on). A top drive does not
+let the string unwind the table backwards: when w_t reaches 0 with the net torque pushing the table
+backwards, the drive holds it at 0 rpm with whatever torque T_hold that takes, up to its rating T_max
+(``C_TORQUE_MAX``), like the bit's stick phase: the table row is removed (a_0 = 0, the constraint's
+multiplier is the drive's extra torque: M a = r + lam e_0), and T_t = T_hold. Events located like the
+bit's:
+
+* free -> held or reversing: w_t crosses zero downwards; held if T_hold > the drive's own torque T_a (eq. 3
+  or the actuator state; else it just touches zero and turns on) and T_hold <= T_max, else reversing;
+* held -> free: T_hold - T_a crosses zero (the drive's own torque takes over); held -> reversing: T_hold
+  crosses T_max (the string overpowers the drive);
+* reversing (w_t < 0, the drive at T_max against it) -> held / free: w_t crosses zero upwards.
+
+The mode and the holding torque are state entries (``i_table_mode``, ``i_table_hold``); with the drive off
+they stay 0 and nothing else changes.
+
 Energy accumulators integrated with the state (for the energy-balance check): input work int T_t w_t dt,
 damping dissipation int v^T D v dt, friction dissipation int T_b w_b dt.
 
 Array layouts (all float64 unless noted), B systems, n_dof = n_elements + 1:
 
-* ``state`` (B, 2 n_dof + 5): u, v, then W_in, W_damp, W_fric, then the applied table torque and the
-  applied WOB (actuator states, read only for systems with actuator dynamics);
+* ``state`` (B, 2 n_dof + 7): u, v, then W_in, W_damp, W_fric, then the applied table torque and the
+  applied WOB (actuator states, read only for systems with actuator dynamics), then the anti-reverse
+  drive's table mode (``TABLE_*``) and holding torque (N m; 0 unless held);
 * ``phase`` (B,) int8: +1 / -1 slipping forward / backward, 0 stuck;
 * ``t`` (B,): time since the bit touched the rock, s (the PI reference angle is w_ref t);
 * ``ctrl`` (B, N_CTRL): columns ``C_*`` below, held over the call;
@@ -103,8 +120,9 @@ prefer_workqueue_threads()  # for every user of the kernel: env, vector env, sim
     C_WOB_MAX,
     C_TORQUE_LAGGED,
     C_WOB_LAGGED,
-) = range(15)
-N_CTRL = 15
+    C_ANTI_REVERSE,  # 1.0: the drive holds the table at 0 rpm instead of letting it turn backwards
+) = range(16)
+N_CTRL = 16
 # law columns: constants a1, a2, beta (used when L_USE_FIT == 0), flag, scale factors for the eq. (6) fit,
 # then the kernel's memo of eq. (6): the last clamped WOB in kN it was evaluated at and its (a1, a2, beta),
 # unscaled (eq. (6) is a pure function of that WOB, so a hit returns the very same numbers; its power costs
@@ -139,6 +157,8 @@ OUTPUT_NAMES = (
 )
 N_ACC = 3  # W_in, W_damp, W_fric
 N_ACT = 2  # applied table torque, applied WOB (the actuator states)
+N_TABLE = 2  # the anti-reverse drive: table mode, holding torque
+TABLE_FREE, TABLE_HELD, TABLE_REVERSING = 0.0, 1.0, -1.0  #: table modes (reversing: overpowered at T_max)
 STATUS_OK, STATUS_NONFINITE = 0, 1
 
 _WOB_FIT_LO_KN, _WOB_FIT_HI_KN = EQ6_WOB_RANGE_KN
@@ -265,6 +285,9 @@ def _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
     nd = k_el.shape[0] + 1
     ne = nd - 1
     tq, wob, a1, a2, beta = _controls(y, t, c, lw, nd)
+    mode = y[2 * nd + N_ACC + N_ACT]
+    if mode < 0.0:  # anti-reverse overpowered: the drive pushes at its rating against the reversing table
+        tq = c[C_TORQUE_MAX]
     vb = y[2 * nd - 1]
     tb = _slip_torque(phase, vb, wob, a1, a2, beta) if phase != 0 else 0.0
     # nodal forces r = F - D v - K u, element by element (s = element torque incl. damping)
@@ -290,6 +313,20 @@ def _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
     for i in range(m - 2, -1, -1):
         a_last = g[i] - cp[i] * a_last
         dy[nd + i] = a_last
+    if mode > 0.0:  # anti-reverse holding: add lam e_0 to the load so that a_0 = 0 (z = M^-1 e_0 into r)
+        g[0] = inv[0]
+        for i in range(1, m):
+            g[i] = -m_off[i - 1] * g[i - 1] * inv[i]
+        z = g[m - 1]
+        r[m - 1] = z
+        for i in range(m - 2, -1, -1):
+            z = g[i] - cp[i] * z
+            r[i] = z
+        lam = -dy[nd] / r[0]
+        for i in range(1, m):
+            dy[nd + i] += lam * r[i]
+        dy[nd] = 0.0
+        tq += lam
     if phase == 0:
         dy[2 * nd - 1] = 0.0
     for i in range(nd):
@@ -301,6 +338,8 @@ def _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
     dy[2 * nd + 2] = tb * vb
     dy[2 * nd + N_ACC] = 0.0  # the actuator states follow their exact solution (_rk4), not the RK4 sum
     dy[2 * nd + N_ACC + 1] = 0.0
+    dy[2 * nd + N_ACC + N_ACT] = 0.0  # the table mode and holding torque change only at events
+    dy[2 * nd + N_ACC + N_ACT + 1] = 0.0
     return tq, tb
 
 
@@ -375,6 +414,11 @@ def _outputs(y, t, phase, c, lw, k_el, out):
     """The recorded channels (``OUTPUT_NAMES``) of one system at state y into ``out``."""
     nd = k_el.shape[0] + 1
     tq, wob, a1, a2, beta = _controls(y, t, c, lw, nd)
+    mode = y[2 * nd + N_ACC + N_ACT]
+    if mode < 0.0:  # anti-reverse overpowered: the drive at its rating
+        tq = c[C_TORQUE_MAX]
+    elif mode > 0.0:  # anti-reverse holding the table
+        tq = y[2 * nd + N_ACC + N_ACT + 1]
     if phase == 0:  # held bit: the reaction balances the string torque T, up to a2 WOB (eq. 2)
         lim = a2 * wob
         tb = min(max(_string_torque(y, k_el), -lim), lim)
@@ -392,10 +436,80 @@ def _outputs(y, t, phase, c, lw, k_el, out):
 
 
 @jit(_nrt=False)
+def _table_g(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
+    """Anti-reverse event function, > 0 while the table's mode lasts: free -> w_t; reversing -> -w_t; held ->
+    min(T_hold - T_a, T_max - T_hold) (the drive's holding torque above its own, and the rating's margin)."""
+    nd = k_el.shape[0] + 1
+    mode = y[2 * nd + N_ACC + N_ACT]
+    if mode == TABLE_FREE:
+        return y[nd]
+    if mode < 0.0:
+        return -y[nd]
+    t_hold, _tb = _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g)
+    t_own = _controls(y, t, c, lw, nd)[0]
+    return min(t_hold - t_own, c[C_TORQUE_MAX] - t_hold)
+
+
+@jit(_nrt=False)
+def _table_at_rest(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g):
+    """The anti-reverse drive's mode for a table at rest (w_t = 0 in y): held while it takes a holding
+    torque above the drive's own and within the rating; free if the drive's own torque keeps it from
+    reversing; reversing (the drive at its rating) otherwise. Sets the mode and holding torque of y."""
+    nd = k_el.shape[0] + 1
+    im = 2 * nd + N_ACC + N_ACT
+    y[im] = TABLE_HELD
+    t_hold, _tb = _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, dy, r, g)
+    t_own = _controls(y, t, c, lw, nd)[0]
+    y[im + 1] = 0.0
+    if t_hold - t_own <= 0.0:
+        y[im] = TABLE_FREE
+    elif t_hold <= c[C_TORQUE_MAX]:
+        y[im + 1] = t_hold
+    else:
+        y[im] = TABLE_REVERSING
+
+
+@jit(_nrt=False)
+def _locate(table, y, t, remaining, phase, pslip, g0, g1, c, lw, k_el, m_off, cp, inv, alpha, ylo, k1, k2, k3, k4,
+            tmp, r, g):
+    """The event time in (0, remaining] of the bit's event function (``table`` False: :func:`_event_g`) or the
+    table's (:func:`_table_g`), by Illinois regula falsi on re-integrated steps; returns the bracket's end on
+    the side where the event has happened."""
+    a, fa = 0.0, g0
+    b, fb = remaining, g1
+    side = 0
+    h = b
+    for _it in range(_ROOT_ITERS):
+        h = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
+        if not (a < h < b):
+            h = 0.5 * (a + b)
+        _rk4(y, t, h, phase, c, lw, k_el, m_off, cp, inv, alpha, ylo, k1, k2, k3, k4, tmp, r, g)
+        if table:
+            fh = _table_g(ylo, t + h, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
+        else:
+            fh = _event_g(ylo, t + h, phase, pslip, c, lw, k_el)
+        if (fh < 0.0) == (fb < 0.0):
+            b, fb = h, fh
+            if side == -1:
+                fa *= 0.5
+            side = -1
+        else:
+            a, fa = h, fh
+            if side == 1:
+                fb *= 0.5
+            side = 1
+        if b - a < _ROOT_TOL_S or fh == 0.0:
+            break
+    return b
+
+
+@jit(_nrt=False)
 def _advance_one(y, phase, t, n_steps, dt, c, lw, k_el, m_off, cp, inv, alpha, rec, rec_every, work):
-    """Advance one system by n_steps fixed steps of dt, handling stick/slip events. Returns (phase, t, ok)."""
+    """Advance one system by n_steps fixed steps of dt, handling stick/slip events (and the anti-reverse
+    drive's, with ``C_ANTI_REVERSE``). Returns (phase, t, ok)."""
     ns = y.shape[0]
     nd = k_el.shape[0] + 1
+    im = 2 * nd + N_ACC + N_ACT
     k1 = work[0]
     k2 = work[1]
     k3 = work[2]
@@ -405,6 +519,10 @@ def _advance_one(y, phase, t, n_steps, dt, c, lw, k_el, m_off, cp, inv, alpha, r
     ylo = work[6]
     r = work[7]
     g = work[8]
+    anti_reverse = c[C_ANTI_REVERSE] != 0.0
+    if not anti_reverse and y[im] != TABLE_FREE:  # the drive was switched off: the table is free
+        y[im] = TABLE_FREE
+        y[im + 1] = 0.0
     nrec = 0
     for step in range(n_steps):
         remaining = dt
@@ -413,46 +531,49 @@ def _advance_one(y, phase, t, n_steps, dt, c, lw, k_el, m_off, cp, inv, alpha, r
                 p = _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
                 if p != 0:
                     phase = p
+            if anti_reverse and y[im] == TABLE_FREE and y[nd] <= 0.0:  # a free table at rest or reversing
+                if y[nd] < 0.0:
+                    y[im] = TABLE_REVERSING
+                else:
+                    _table_at_rest(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
             pslip = phase
             g0 = _event_g(y, t, phase, pslip, c, lw, k_el)
             _rk4(y, t, remaining, phase, c, lw, k_el, m_off, cp, inv, alpha, y1, k1, k2, k3, k4, tmp, r, g)
             g1 = _event_g(y1, t + remaining, phase, pslip, c, lw, k_el)
             crossed = (g1 < 0.0) if phase != 0 else (g0 <= 0.0 and g1 > 0.0)
-            if not crossed:
+            crossed_table = False
+            gt0, gt1 = 0.0, 0.0
+            if anti_reverse:
+                gt1 = _table_g(y1, t + remaining, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
+                crossed_table = gt1 < 0.0
+                if crossed_table:
+                    gt0 = _table_g(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
+            if not crossed and not crossed_table:
                 for i in range(ns):
                     y[i] = y1[i]
                 t += remaining
                 break
-            # locate the event time h in (0, remaining] by Illinois regula falsi on re-integrated steps
-            a, fa = 0.0, g0
-            b, fb = remaining, g1
-            side = 0
-            h = b
-            for _it in range(_ROOT_ITERS):
-                h = (a * fb - b * fa) / (fb - fa) if fb != fa else 0.5 * (a + b)
-                if not (a < h < b):
-                    h = 0.5 * (a + b)
-                _rk4(y, t, h, phase, c, lw, k_el, m_off, cp, inv, alpha, ylo, k1, k2, k3, k4, tmp, r, g)
-                fh = _event_g(ylo, t + h, phase, pslip, c, lw, k_el)
-                if (fh < 0.0) == (fb < 0.0):
-                    b, fb = h, fh
-                    if side == -1:
-                        fa *= 0.5
-                    side = -1
-                else:
-                    a, fa = h, fh
-                    if side == 1:
-                        fb *= 0.5
-                    side = 1
-                if b - a < _ROOT_TOL_S or fh == 0.0:
-                    break
+            b = remaining
+            if crossed:
+                b = _locate(False, y, t, remaining, phase, pslip, g0, g1, c, lw, k_el, m_off, cp, inv, alpha, ylo,
+                            k1, k2, k3, k4, tmp, r, g)
+            table_event = False
+            if crossed_table:
+                bt = _locate(True, y, t, remaining, phase, pslip, gt0, gt1, c, lw, k_el, m_off, cp, inv, alpha,
+                             ylo, k1, k2, k3, k4, tmp, r, g)
+                if not crossed or bt < b:
+                    b = bt
+                    table_event = True
             # land just past the event: integrate to b (the side where the event has happened)
             _rk4(y, t, b, phase, c, lw, k_el, m_off, cp, inv, alpha, ylo, k1, k2, k3, k4, tmp, r, g)
             for i in range(ns):
                 y[i] = ylo[i]
             t += b
             remaining -= b
-            if phase != 0:
+            if table_event:
+                y[nd] = 0.0  # the table has come to rest (or is held at rest)
+                _table_at_rest(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
+            elif phase != 0:
                 y[2 * nd - 1] = 0.0  # the bit has come to rest
                 phase = _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
             else:
@@ -467,6 +588,8 @@ def _advance_one(y, phase, t, n_steps, dt, c, lw, k_el, m_off, cp, inv, alpha, r
                 finite = False
         if not finite:
             return phase, t, False
+        if anti_reverse and y[im] == TABLE_HELD:  # the holding torque at the step's end state (outputs)
+            y[im + 1] = _rhs(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)[0]
         if rec_every > 0 and (step + 1) % rec_every == 0:
             _outputs(y, t, phase, c, lw, k_el, rec[nrec])
             nrec += 1
@@ -589,13 +712,25 @@ def outputs(sp: StringPack, state, phase, t, ctrl, law, out: np.ndarray | None =
 
 
 def n_state(n_dof: int) -> int:
-    """Length of a system's state: u, v (n_dof each), the energy accumulators, the actuator states."""
-    return 2 * n_dof + N_ACC + N_ACT
+    """Length of a system's state: u, v (n_dof each), the energy accumulators, the actuator states, the
+    anti-reverse drive's table mode and holding torque."""
+    return 2 * n_dof + N_ACC + N_ACT + N_TABLE
 
 
 def i_torque_applied(n_dof: int) -> int:
     """Index in the state of the applied table torque, N m (the top drive's output; used with a lag)."""
     return 2 * n_dof + N_ACC
+
+
+def i_table_mode(n_dof: int) -> int:
+    """Index in the state of the anti-reverse drive's table mode (``TABLE_FREE``, ``TABLE_HELD``,
+    ``TABLE_REVERSING``)."""
+    return 2 * n_dof + N_ACC + N_ACT
+
+
+def i_table_hold(n_dof: int) -> int:
+    """Index in the state of the anti-reverse drive's holding torque, N m (0 unless the table is held)."""
+    return 2 * n_dof + N_ACC + N_ACT + 1
 
 
 def i_wob_applied(n_dof: int) -> int:

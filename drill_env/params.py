@@ -300,8 +300,13 @@ class Actuators:
     wob_lag_s: float = 0.0  #: tau_W: hook load / WOB response, s
     wob_slew_kn_s: float = math.inf  #: WOB slew limit (drawworks / autodriller), kN/s
     wob_max_kn: float = math.inf  #: WOB ceiling, kN
+    #: the drive's anti-reverse: it holds the table at 0 rpm instead of letting the string unwind it backwards,
+    #: up to the torque rating (the controller's ``torque_max``); see :mod:`drill_env.kernel`
+    anti_reverse: bool = False
 
     def __post_init__(self) -> None:
+        if not isinstance(self.anti_reverse, bool):
+            raise ValueError(f"anti_reverse = {self.anti_reverse!r} is not allowed; allowed: True, False")
         for name in ("torque_lag_s", "wob_lag_s"):
             LIMITS["lag_s"].check(name, getattr(self, name))
         for name in ("torque_slew_knm_s", "wob_slew_kn_s", "wob_max_kn"):

@@ -109,6 +109,7 @@ def ctrl_row(scenario: Scenario, controller: Controller, actuators: Actuators = 
     row[kernel.C_WOB_TAU] = actuators.wob_lag_s
     row[kernel.C_WOB_SLEW] = actuators.wob_slew_kn_s * 1e3
     row[kernel.C_WOB_MAX] = actuators.wob_max_kn * 1e3
+    row[kernel.C_ANTI_REVERSE] = 1.0 if actuators.anti_reverse else 0.0
     return kernel.set_actuator_flags(row)
 
 
