@@ -73,8 +73,20 @@ COL_EPISODE = COL_LAW + N_LAW  # the episode's parameters, EP_* below
 ) = range(8)
 N_EPISODE = 8
 COL_INFO = COL_EPISODE + N_EPISODE  # info channels: the kernel outputs, then INFO_* below
-INFO_BIT_RPM, INFO_TABLE_RPM, INFO_REWARD_DEVIATION, INFO_REWARD_TORQUE, INFO_REWARD_WOB = range(N_OUT, N_OUT + 5)
-INFO_NAMES = OUTPUT_NAMES + ("bit_rpm", "table_rpm", "reward_deviation", "reward_torque", "reward_wob")
+(
+    INFO_BIT_RPM,
+    INFO_TABLE_RPM,
+    INFO_REWARD_DEVIATION,
+    INFO_REWARD_TORQUE,
+    INFO_REWARD_WOB,
+    INFO_COST,  # the safe-RL cost of the tick: INFO_COST_REVERSE + INFO_COST_OVERSPEED
+    INFO_COST_REVERSE,  # fraction of the tick's kernel steps ending with the table turning backwards
+    INFO_COST_OVERSPEED,  # fraction of the tick's kernel steps ending with the bit above OVERSPEED x w_ref
+) = range(N_OUT, N_OUT + 8)
+INFO_NAMES = OUTPUT_NAMES + ("bit_rpm", "table_rpm", "reward_deviation", "reward_torque", "reward_wob", "cost",
+                             "cost_reverse", "cost_overspeed")
+#: The bit speed above which the cost counts an overspeed, times w_ref.
+OVERSPEED = 3.0
 N_INFO = len(INFO_NAMES)
 COL_STATE = COL_INFO + N_INFO  # the kernel state (u, v, energy accumulators, actuator states)
 
@@ -270,10 +282,17 @@ def _tick_range(lo, hi, systems, flags, string, settings, sensor_log, obs, work,
         c[C_TORQUE_CMD] = 0.5 * (a0 + 1.0) * ep[EP_TORQUE_MAX]
         c[C_WOB_CMD] = ep[EP_WOB_REF] * (1.0 + ep[EP_WOB_FRAC] * a1)
         y = systems[b, COL_STATE:]
+        n_reverse, n_overspeed = 0, 0
         if flags[b, FLAG_STATUS] == STATUS_OK:
-            ph, tb, ok = _advance_one(y, flags[b, FLAG_PHASE], systems[b, COL_TIME], n_sub, dt, c,
-                                      systems[b, COL_LAW:COL_LAW + N_LAW], k_el, m_off, cp, inv, alpha, rec, 0,
-                                      work)
+            lw = systems[b, COL_LAW:COL_LAW + N_LAW]
+            w_over = OVERSPEED * ep[EP_OMEGA_REF]
+            ph, tb, ok = flags[b, FLAG_PHASE], systems[b, COL_TIME], True
+            for _s in range(n_sub):  # step by step, to count the steps in violation (the same numbers)
+                ph, tb, ok = _advance_one(y, ph, tb, 1, dt, c, lw, k_el, m_off, cp, inv, alpha, rec, 0, work)
+                if not ok:
+                    break
+                n_reverse += 1 if y[nd] < 0.0 else 0
+                n_overspeed += 1 if y[2 * nd - 1] > w_over else 0
             flags[b, FLAG_PHASE] = ph
             systems[b, COL_TIME] = tb
             if not ok:
@@ -295,6 +314,9 @@ def _tick_range(lo, hi, systems, flags, string, settings, sensor_log, obs, work,
         out[INFO_REWARD_DEVIATION] = r_dev
         out[INFO_REWARD_TORQUE] = r_tq
         out[INFO_REWARD_WOB] = r_wob
+        out[INFO_COST_REVERSE] = n_reverse / n_sub
+        out[INFO_COST_OVERSPEED] = n_overspeed / n_sub
+        out[INFO_COST] = out[INFO_COST_REVERSE] + out[INFO_COST_OVERSPEED]
         systems[b, COL_REWARD] = r_dev + r_tq + r_wob
         flags[b, FLAG_TRUNCATED] = 1 if ticks >= n_trunc else 0
 
@@ -350,3 +372,6 @@ def observe_started(rows, systems, flags, string, settings, sensor_log, obs):
         systems[b, COL_INFO + INFO_REWARD_DEVIATION] = 0.0
         systems[b, COL_INFO + INFO_REWARD_TORQUE] = 0.0
         systems[b, COL_INFO + INFO_REWARD_WOB] = 0.0
+        systems[b, COL_INFO + INFO_COST] = 0.0
+        systems[b, COL_INFO + INFO_COST_REVERSE] = 0.0
+        systems[b, COL_INFO + INFO_COST_OVERSPEED] = 0.0

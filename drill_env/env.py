@@ -84,11 +84,12 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
     switches law. (The paper's own protocol -- Table 2 for its PI runs, eq. (6) for its dynamic-WOB runs --
     is therefore "table2" for the one and "eq6" for the other, chosen per run: see `drill_env.demo`.)
 
-    **Two registered ids.** `DrillString-v0` is the paper's ideal model: the commanded torque and WOB act
+    **Three registered ids.** `DrillString-v0` is the paper's ideal model: the commanded torque and WOB act
     at once, the sensors are exact. `DrillStringRig-v0` is the same class with the rig preset of
     :mod:`drill_env.presets`: top-drive torque lag and slew limit, hook-load WOB lag and slew limit, 1 %
     sensor noise, a 2-tick measurement delay, and domain randomization of the scenario, the friction law
-    and the actuator time constants.
+    and the actuator time constants. `DrillStringRig-v1` adds the drive's anti-reverse (`anti_reverse`):
+    what rigs forbid, a table turned backwards, the drive prevents.
 
     ## Action Space
 
@@ -175,7 +176,7 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
                    control_dt=0.01, obs_mode="surface", torque_max_knm=40.0, wob_offset_frac=0.2,
                    torque_penalty=0.0, wob_penalty=0.0, randomize=None, friction_source="eq6",
                    torque_lag_s=0.0, torque_slew_knm_s=inf, wob_lag_s=0.0, wob_slew_kn_s=inf,
-                   sensor_noise=0.0, sensor_delay_ticks=0, render_mode=None)
+                   sensor_noise=0.0, sensor_delay_ticks=0, anti_reverse=False, render_mode=None)
     ```
 
     | Argument             | Meaning                                            | Allowed    | v0   | Rig-v0 |
@@ -197,8 +198,14 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
     | `wob_slew_kn_s`      | WOB slew limit, kN/s (inf: none)                   | (0, inf]   | inf  | 10     |
     | `sensor_noise`       | relative standard deviation of the sensor noise    | [0, 0.2]   | 0    | 0.01   |
     | `sensor_delay_ticks` | measurement delay, ticks (< t_end / control_dt)    | [0, 1000]  | 0    | 2      |
+    | `anti_reverse`       | the drive holds the table at 0 rpm (below)         | bool       | off  | off; v1: on |
     | `randomize`          | domain randomization (below)                       |            | None | below  |
 
+    * `anti_reverse`: the top drive's anti-reverse. When the string would unwind the table backwards, the
+      drive holds it at 0 rpm with the torque that takes, up to its rating `torque_max_knm`; it lets go when
+      its own (commanded) torque takes over, or turns backwards at the rating when the string overpowers it
+      (events located in the kernel, :mod:`drill_env.kernel`). `info["torque_table"]` and observation 4 are
+      the drive's torque, holding torque included.
     * `randomize`: None or a dict with any of `wob_kn: (lo, hi)`, `rpm: (lo, hi)`, `initial_rpm: (lo, hi)`
       (inside the ranges above), `friction_scale: x` in [0, 0.5] (a1, a2, beta each scaled by a factor
       drawn in [1 - x, 1 + x]) and `actuator_scale: x` in [0, 0.5] (tau_T and tau_W likewise). Rig-v0:
@@ -216,7 +223,11 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
     `info` (step and reset) holds the true state in SI units: `t` (s), `omega_bit`, `omega_table` (rad/s),
     `bit_rpm`, `table_rpm`, `torque_table` (applied), `torque_bit` (N m), `wob` (applied, N), `stuck`
     (bool), `angle_error` (rad), `twist` (table minus bit, rad) and the reward terms (0 at reset); plus
-    `reason` on termination -- enough for :func:`drill_env.metrics.compute`. The reset `info` also reports
+    `reason` on termination -- enough for :func:`drill_env.metrics.compute`. The safe-RL cost (0 where nothing
+    is violated; not part of the reward): `cost_reverse` is the fraction of the tick's kernel steps (one per
+    10 ms tick; `control_dt` / 10 ms in general) that end with the table turning backwards (w_t < 0),
+    `cost_overspeed` the fraction that end with the bit above 3 w_ref, and `cost` their sum, in [0, 2]
+    (0 at reset). The reset `info` also reports
     the episode (`RESET_INFO_NAMES` of :mod:`drill_env.env_config`): the drawn `wob_ref_kn`, `rpm_ref`,
     `initial_rpm`, friction factors `scale_a1`, `scale_a2`, `scale_beta`, and the rig parameters
     `torque_max_knm`, `torque_lag_s`, `torque_slew_knm_s`, `wob_lag_s`, `wob_slew_kn_s`, `sensor_noise`,
@@ -231,6 +242,9 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
       Default law eq. (6) for every policy (it was the paper's Table 2 / eq. (6) switch, "auto"); the
       horizon truncates by the env, not a registered TimeLimit; reset options apply to one reset.
     * Rig-v0: v0 with the rig actuator and sensor preset and domain randomization.
+    * Rig-v1: Rig-v0 with the drive's anti-reverse (`anti_reverse=True`): the table never turns backwards
+      below the drive's rating. All ids report the per-tick `cost` in `info` (observation and reward
+      unchanged; v0 and Rig-v0 otherwise bit for bit as before).
     """
 
     metadata = {"render_modes": ["human", "rgb_array"], "render_fps": 10}
@@ -255,6 +269,7 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
         wob_slew_kn_s: float = float("inf"),
         sensor_noise: float = 0.0,
         sensor_delay_ticks: int = 0,
+        anti_reverse: bool = False,
         render_mode: str | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -271,7 +286,8 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
                         torque_penalty=torque_penalty, wob_penalty=wob_penalty, randomize=randomize,
                         friction_source=friction_source, torque_lag_s=torque_lag_s,
                         torque_slew_knm_s=torque_slew_knm_s, wob_lag_s=wob_lag_s, wob_slew_kn_s=wob_slew_kn_s,
-                        sensor_noise=sensor_noise, sensor_delay_ticks=sensor_delay_ticks)
+                        sensor_noise=sensor_noise, sensor_delay_ticks=sensor_delay_ticks,
+                        anti_reverse=anti_reverse)
         self.config = cfg
         self.render_mode = render_mode
         self._batch = SystemBatch(cfg, 1, cfg.n_ticks)

@@ -109,6 +109,7 @@ class EnvConfig:
     wob_slew_kn_s: float = math.inf
     sensor_noise: float = 0.0
     sensor_delay_ticks: int = 0
+    anti_reverse: bool = False
 
     def __post_init__(self) -> None:
         def put(name, value):
@@ -141,6 +142,9 @@ class EnvConfig:
             if self.wob_kn not in TABLE2_FRICTION:
                 raise ValueError(f"friction_source = 'table2' needs wob_kn in {sorted(TABLE2_FRICTION)} kN, "
                                  f"got {self.wob_kn!r}")
+        if not isinstance(self.anti_reverse, (bool, np.bool_)):
+            raise ValueError(f"anti_reverse = {self.anti_reverse!r} is not allowed; allowed: True, False")
+        put("anti_reverse", bool(self.anti_reverse))
         for name in ("torque_lag_s", "wob_lag_s"):
             put(name, _check("lag_s", name, getattr(self, name)))
         act = self.actuators  # validates the slew limits
@@ -176,7 +180,8 @@ class EnvConfig:
     def actuators(self) -> Actuators:
         """The nominal actuators (before any ``randomize['actuator_scale']``)."""
         return Actuators(torque_lag_s=self.torque_lag_s, torque_slew_knm_s=self.torque_slew_knm_s,
-                         wob_lag_s=self.wob_lag_s, wob_slew_kn_s=self.wob_slew_kn_s)
+                         wob_lag_s=self.wob_lag_s, wob_slew_kn_s=self.wob_slew_kn_s,
+                         anti_reverse=self.anti_reverse)
 
     def with_options(self, options: Mapping[str, Any] | None) -> EnvConfig:
         """The settings of one ``reset(options=...)`` (keys wob_kn, rpm, initial_rpm, randomize).

@@ -75,6 +75,11 @@ RIG = MappingProxyType({
 })
 
 
+#: ``DrillStringRig-v1``: :data:`RIG` with the drive's anti-reverse (the table never turns backwards: the drive
+#: holds it at 0 rpm up to its 40 kN m rating, as a top drive's anti-reverse does).
+RIG_V1 = MappingProxyType({**RIG, "anti_reverse": True})
+
+
 def rig_sensor_delay_ticks(control_dt: float) -> int:
     """The rig's measurement delay -- RIG's ``sensor_delay_ticks`` of the env's default tick, 2 x 10 ms = 20 ms
     -- in ticks of a controller running at ``control_dt``, rounded up (never shorter). ``sensor_delay_ticks``
@@ -95,4 +100,4 @@ def env_kwargs(preset) -> dict:
     return out
 
 
-__all__ = ["IDEAL", "RIG", "RIG_RANDOMIZE", "env_kwargs", "rig_sensor_delay_ticks"]
+__all__ = ["IDEAL", "RIG", "RIG_V1", "RIG_RANDOMIZE", "env_kwargs", "rig_sensor_delay_ticks"]

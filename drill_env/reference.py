@@ -9,6 +9,14 @@ dx/dt = clip((x_cmd - x) / tau, -slew, slew) of the command at every instant; th
 the command once per step and uses the exact solution, which is the same thing for a held command
 (Kp = Ki = Kw = 0, an env action). RK45 with rtol = 1e-3 mirrors the paper's
 ode45 (tighter on request).
+
+The anti-reverse drive (``HeldInputs.anti_reverse``) is a constraint, stated here with dense matrices as
+what it is: while the table is held, w_t = 0 and the drive adds the torque lam that makes the table's
+acceleration zero, lam = -(M^-1 f)_0 / (M^-1)_00 (f the load with the drive's own torque T_a), so
+T_t = T_a + lam, up to the rating T_max; reversing (overpowered), T_t = T_max. Its mode changes are
+scipy events: the free table's speed falling through zero, lam falling to zero, T_a + lam rising through
+T_max, the reversing table's speed rising through zero. The kernel instead solves the reduced tridiagonal
+system and locates the same events inside its fixed RK4 step.
 """
 
 from __future__ import annotations
@@ -40,6 +48,7 @@ class HeldInputs:
     wob_tau: float = 0.0  #: hook-load lag, s
     wob_slew: float = math.inf  #: N/s
     wob_max: float = math.inf  #: N
+    anti_reverse: bool = False  #: the drive holds the table at 0 rpm, up to torque_max
 
     @property
     def torque_lagged(self) -> bool:
@@ -101,12 +110,14 @@ def held_inputs(scenario: Scenario, controller: Controller, actuators: Actuators
         wob_tau=actuators.wob_lag_s,
         wob_slew=actuators.wob_slew_kn_s * 1e3,
         wob_max=actuators.wob_max_kn * 1e3,
+        anti_reverse=actuators.anti_reverse,
     )
 
 
 class ReferenceModel:
-    """Literal right-hand side of eq. (1) with eq. (2)-(4) and the actuator lags;
-    state y = (u, v, W_in, W_damp, W_fric, applied table torque, applied WOB)."""
+    """Literal right-hand side of eq. (1) with eq. (2)-(4), the actuator lags and the anti-reverse drive;
+    state y = (u, v, W_in, W_damp, W_fric, applied table torque, applied WOB, table mode, holding torque),
+    the kernel's layout (table mode: 0 free, 1 held, -1 reversing against the drive at its rating)."""
 
     def __init__(self, model: FEModel, stick_threshold: float, friction: FrictionSpec):
         self.n = model.n_dof
@@ -142,17 +153,35 @@ class ReferenceModel:
             return a2 * wob_n * math.copysign(1.0, T)
         return (a1 + (a2 - a1) * math.exp(-beta * abs(wb))) * wob_n * math.copysign(1.0, wb)
 
-    def rhs(self, t: float, y: np.ndarray, inp: HeldInputs) -> np.ndarray:
+    def table_drive(self, t: float, y: np.ndarray, inp: HeldInputs) -> tuple[float, np.ndarray]:
+        """(T_t, M^-1 f): the torque the drive applies to the table in the state's mode, and the nodal
+        accelerations under it (held: the constraint's multiplier added, a_0 = 0)."""
         n = self.n
         u, v = y[:n], y[n : 2 * n]
         tq, wob = self.applied(t, y, inp)
-        tb = self.torque_on_bit(u, v[-1], wob)
+        mode = y[2 * n + 5]
+        if mode < 0.0:
+            tq = inp.torque_max
         f = -self.D @ v - self.K @ u
         f[0] += tq
-        f[-1] -= tb
+        f[-1] -= self.torque_on_bit(u, v[-1], wob)
+        a = self.Minv @ f
+        if mode > 0.0:
+            lam = -a[0] / self.Minv[0, 0]
+            a = a + lam * self.Minv[:, 0]
+            a[0] = 0.0
+            tq += lam
+        return tq, a
+
+    def rhs(self, t: float, y: np.ndarray, inp: HeldInputs) -> np.ndarray:
+        n = self.n
+        u, v = y[:n], y[n : 2 * n]
+        _, wob = self.applied(t, y, inp)
+        tb = self.torque_on_bit(u, v[-1], wob)
+        tq, a = self.table_drive(t, y, inp)
         dy = np.empty_like(y)
         dy[:n] = v
-        dy[n : 2 * n] = self.Minv @ f
+        dy[n : 2 * n] = a
         dy[2 * n] = tq * v[0]
         dy[2 * n + 1] = v @ self.D @ v
         dy[2 * n + 2] = tb * v[-1]
@@ -160,12 +189,36 @@ class ReferenceModel:
                                        inp.torque_slew) if inp.torque_lagged else 0.0)
         dy[2 * n + 4] = (actuator_rate(y[2 * n + 4], self.wob(v[0], inp), inp.wob_tau, inp.wob_slew)
                          if inp.wob_lagged else 0.0)
+        dy[2 * n + 5 :] = 0.0  # the table mode and holding torque change at events only
         return dy
+
+    def table_margins(self, t: float, y: np.ndarray, inp: HeldInputs) -> tuple[float, float]:
+        """For a held table: (T_hold - T_a, T_max - T_hold)."""
+        y = y.copy()
+        y[2 * self.n + 5] = 1.0
+        t_hold, _ = self.table_drive(t, y, inp)
+        t_own, _ = self.applied(t, y, inp)
+        return t_hold - t_own, inp.torque_max - t_hold
+
+    def table_at_rest(self, t: float, y: np.ndarray, inp: HeldInputs) -> None:
+        """Set the mode (and holding torque) of a table at rest in y: held while that takes a torque above
+        the drive's own and within the rating, free if the drive's own torque suffices, else reversing."""
+        n = self.n
+        y[n] = 0.0
+        extra, margin = self.table_margins(t, y, inp)
+        y[2 * n + 5], y[2 * n + 6] = 0.0, 0.0
+        if extra > 0.0:
+            if margin >= 0.0:
+                y[2 * n + 5], y[2 * n + 6] = 1.0, inp.torque_max - margin
+            else:
+                y[2 * n + 5] = -1.0
 
     def outputs(self, t: float, y: np.ndarray, inp: HeldInputs) -> dict[str, float]:
         n = self.n
         u, v = y[:n], y[n : 2 * n]
         tq, wob = self.applied(t, y, inp)
+        if inp.anti_reverse and y[2 * n + 5] != 0.0:
+            tq, _ = self.table_drive(t, y, inp)
         return {
             "t": t,
             "omega_bit": v[-1],
@@ -190,10 +243,76 @@ def integrate(
     atol: float = 1e-6,
     method: str = "RK45",
 ):
-    """Integrate from (t0, y0) to t1 with ``inp`` held; returns scipy's OdeResult."""
+    """Integrate from (t0, y0) to t1 with ``inp`` held; returns scipy's OdeResult (with the anti-reverse
+    drive: its segments between mode changes joined, ``t`` and ``y`` at ``t_eval`` or at every step)."""
+    if inp.anti_reverse:
+        return _integrate_anti_reverse(ref, y0, t0, t1, inp, t_eval, rtol, atol, method)
     sol = solve_ivp(
         ref.rhs, (t0, t1), y0, method=method, t_eval=t_eval, args=(inp,), rtol=rtol, atol=atol,
     )
     if sol.status != 0:
         raise RuntimeError(f"reference integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
     return sol
+
+
+def _integrate_anti_reverse(ref, y0, t0, t1, inp, t_eval, rtol, atol, method, max_segments: int = 10_000):
+    n = ref.n
+    y = np.array(y0, dtype=float)
+    if y[2 * n + 5] == 0.0 and y[n] <= 0.0:  # a free table at rest or turning backwards
+        if y[n] < 0.0:
+            y[2 * n + 5] = -1.0
+        else:
+            ref.table_at_rest(t0, y, inp)
+    ts, ys, t = [], [], t0
+    if t_eval is None:
+        ts.append(np.array([t0]))
+        ys.append(y[:, None].copy())
+    for _ in range(max_segments):
+        mode = y[2 * n + 5]
+        if mode == 0.0:
+            events = [lambda tt, yy, _i: yy[n]]
+            events[0].direction = -1.0
+        elif mode < 0.0:
+            events = [lambda tt, yy, _i: yy[n]]
+            events[0].direction = 1.0
+        else:
+            events = [lambda tt, yy, i: ref.table_margins(tt, yy, i)[0],
+                      lambda tt, yy, i: ref.table_margins(tt, yy, i)[1]]
+            for e in events:
+                e.direction = -1.0
+        for e in events:
+            e.terminal = True
+        te = None
+        if t_eval is not None:  # the sample times of this segment: from t0 on in the first, after t later
+            te = t_eval[((t_eval >= t) if not ts else (t_eval > t)) & (t_eval <= t1)]
+        sol = solve_ivp(ref.rhs, (t, t1), y, method=method, t_eval=te, args=(inp,), rtol=rtol, atol=atol,
+                        events=events)
+        if sol.status == -1:
+            raise RuntimeError(f"reference integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
+        ts.append(sol.t if t_eval is not None else sol.t[1:])
+        ys.append(sol.y if t_eval is not None else sol.y[:, 1:])
+        if sol.status == 0:
+            break
+        k = next(i for i, e in enumerate(sol.t_events) if e.size)
+        t, y = float(sol.t_events[k][0]), sol.y_events[k][0].copy()
+        if mode > 0.0 and k == 1:  # overpowered: the string turns the held table backwards
+            y[2 * n + 5], y[2 * n + 6] = -1.0, 0.0
+        elif mode > 0.0:  # the drive's own torque takes over
+            y[2 * n + 5], y[2 * n + 6] = 0.0, 0.0
+        else:
+            ref.table_at_rest(t, y, inp)
+    else:
+        raise RuntimeError(f"reference integration: more than {max_segments} anti-reverse events")
+    tt = np.concatenate(ts)
+    yy = np.concatenate(ys, axis=1)
+    if yy.shape[1] and yy[2 * n + 5, -1] > 0.0:
+        yy[2 * n + 6, -1] = ref.table_drive(tt[-1], yy[:, -1], inp)[0]
+    return _Segments(t=tt, y=yy, status=0, message="anti-reverse segments joined")
+
+
+@dataclass
+class _Segments:
+    t: np.ndarray
+    y: np.ndarray
+    status: int
+    message: str

@@ -165,6 +165,8 @@ def test_make_vec_conforms_is_deterministic_and_pickles(env_id):
     """The vector env against the VectorEnv contract (spaces, dtypes, infos), with warnings as errors."""
     with warnings.catch_warnings():
         warnings.simplefilter("error")
+        # gymnasium's "DrillStringRig-v0 is out of date, consider v1": v0 is kept on purpose for its agents
+        warnings.filterwarnings("ignore", message=".*is out of date", category=DeprecationWarning)
         vec = gym.make_vec(env_id, num_envs=3, t_end=0.5)
         twin = gym.make_vec(env_id, num_envs=3, t_end=0.5)
         assert isinstance(vec, DrillStringVectorEnv)

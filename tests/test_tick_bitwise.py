@@ -28,6 +28,7 @@ BASE_A133CD0 = {
     "DrillStringRig-v0/single-fail": "30055da71e8dfd0dc1269cff55c1251f31d8ee93e4311a48ac918556cfc66f55",
     "DrillStringRig-v0/vec64-serial": "81da047374ac1d1a01e9cf23f4f5adf2efa86742246193394f69c2c39a9834b4",
     "DrillStringRig-v0/vec256-threads": "a4f2720b5bb2ebc25e58cb5d3c501c740f23524c5aca7ff28b1ffdf65da9d51e",
+    "DrillStringRig-v0/single-tick50ms": "f08198aba2c426126b676a7719260a3170430d3eb23d9a54d85589f716e7ed8f",
     "DrillString-v0/table2-penalties": "b92b39c1de90c842bd49309b0bdb4667a8df86096172c31a416d865c2da6a0f0",
     "simulate/paper-cases": "77e1be1777fbc04ce223974b80a937dba86f9a0be0a9a2eed29fca1f69e205a5",
 }
@@ -37,6 +38,12 @@ BASE_A133CD0 = {
 def test_single_env_is_bitwise_the_base_commit(env_id):
     assert td.single(env_id, {}, 0, 1500) == BASE_A133CD0[f"{env_id}/single"]
     assert td.single(env_id, {}, 2, 200, fail_at=120) == BASE_A133CD0[f"{env_id}/single-fail"]
+
+
+def test_several_kernel_steps_per_tick_are_bitwise_the_base_commit():
+    """A 50-ms tick is 5 kernel steps, now taken one call each (to count the cost's steps): the same bits."""
+    got = td.single("DrillStringRig-v0", {"control_dt": 0.05, "t_end": 20.0}, 6, 500)
+    assert got == BASE_A133CD0["DrillStringRig-v0/single-tick50ms"]
 
 
 @pytest.mark.parametrize("env_id", ["DrillString-v0", "DrillStringRig-v0"])
@@ -73,7 +80,7 @@ def test_kernel_refuses_rows_of_the_wrong_width():
     law = law_row(BitRockLaw(source="eq6"), 120.0, False)[None, :]
     with pytest.raises(ValueError, match=r"law must have shape \(1, 11\)"):
         kernel.advance(sp, state, phase, t, status, ctrl, law[:, :7].copy(), 0.01, 1)
-    with pytest.raises(ValueError, match=r"ctrl must have shape \(1, 15\)"):
+    with pytest.raises(ValueError, match=rf"ctrl must have shape \(1, {kernel.N_CTRL}\)"):
         kernel.outputs(sp, state, phase, t, ctrl[:, :7].copy(), law)
     kernel.advance(sp, state, phase, t, status, ctrl, law, 0.01, 1)
     assert law[0, kernel.L_EQ6_WOB_KN] == 120.0  # the memo: eq. (6) at the held WOB, unscaled
