@@ -289,8 +289,9 @@ def _integrate_anti_reverse(ref, y0, t0, t1, inp, t_eval, rtol, atol, method, ma
                         events=events)
         if sol.status == -1:
             raise RuntimeError(f"reference integration failed at t = {sol.t[-1]:.6g} s: {sol.message}")
-        ts.append(sol.t if t_eval is not None else sol.t[1:])
-        ys.append(sol.y if t_eval is not None else sol.y[:, 1:])
+        k0 = 0 if t_eval is not None else 1  # without t_eval: every step, the segment's start already kept
+        ts.append(np.asarray(sol.t)[k0:])
+        ys.append(np.asarray(sol.y).reshape(y.size, -1)[:, k0:])
         if sol.status == 0:
             break
         k = next(i for i, e in enumerate(sol.t_events) if e.size)
