@@ -531,11 +531,14 @@ def _advance_one(y, phase, t, n_steps, dt, c, lw, k_el, m_off, cp, inv, alpha, r
                 p = _release_direction(y, t, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
                 if p != 0:
                     phase = p
-            if anti_reverse and y[im] == TABLE_FREE and y[nd] <= 0.0:  # a free table at rest or reversing
-                if y[nd] < 0.0:
-                    y[im] = TABLE_REVERSING
-                else:
-                    _table_at_rest(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
+            if anti_reverse:
+                if y[im] == TABLE_FREE and y[nd] <= 0.0:  # a free table at rest or turning backwards
+                    if y[nd] < 0.0:
+                        y[im] = TABLE_REVERSING
+                    else:
+                        _table_at_rest(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)
+                elif y[im] == TABLE_HELD and _table_g(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g) < 0.0:
+                    _table_at_rest(y, t, phase, c, lw, k_el, m_off, cp, inv, alpha, k1, r, g)  # new inputs let go
             pslip = phase
             g0 = _event_g(y, t, phase, pslip, c, lw, k_el)
             _rk4(y, t, remaining, phase, c, lw, k_el, m_off, cp, inv, alpha, y1, k1, k2, k3, k4, tmp, r, g)

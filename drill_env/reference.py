@@ -263,6 +263,8 @@ def _integrate_anti_reverse(ref, y0, t0, t1, inp, t_eval, rtol, atol, method, ma
             y[2 * n + 5] = -1.0
         else:
             ref.table_at_rest(t0, y, inp)
+    elif y[2 * n + 5] > 0.0 and min(ref.table_margins(t0, y, inp)) < 0.0:  # the new inputs let go of it
+        ref.table_at_rest(t0, y, inp)
     ts, ys, t = [], [], t0
     if t_eval is None:
         ts.append(np.array([t0]))
