@@ -5,7 +5,8 @@
 Each repeat runs one measuring process per checkout (alternating which goes first, so that both see the
 same machine load), each timing, after a warm-up:
 
-* ``make_vec(id, N)`` for ``DrillString-v0`` and ``DrillStringRig-v0`` at N = 64 and 1024 (random actions):
+* ``make_vec(id, N)`` for ``DrillString-v0``, ``DrillStringRig-v0`` (and ``DrillStringRig-v1`` where the
+  checkout has it) at N = 64 and 1024 (random actions):
   env-steps/s (wall) and CPU us per env-step (all threads);
 * the compiled tick alone (``_envstep.tick_serial``, 1024 envs, one thread): CPU us per env-step;
 * the bare kernel (``simulate`` of 256 PI runs of ``--t-end`` s in one call, one thread, no env): CPU us
@@ -30,7 +31,7 @@ import time
 from pathlib import Path
 
 HERE = Path(__file__).resolve().parents[1]
-IDS = ("DrillString-v0", "DrillStringRig-v0")
+IDS = ("DrillString-v0", "DrillStringRig-v0", "DrillStringRig-v1")  # those a checkout registers
 
 
 def _measure(quick: bool, t_end: float) -> dict:
@@ -45,7 +46,7 @@ def _measure(quick: bool, t_end: float) -> dict:
 
     scale = 0.25 if quick else 1.0
     out: dict = {}
-    for env_id in IDS:
+    for env_id in [i for i in IDS if i in gym.registry]:
         for n, steps in ((64, 2000), (1024, 300)):
             steps = max(10, int(steps * scale))
             env = gym.make_vec(env_id, num_envs=n)
@@ -152,7 +153,7 @@ def main(argv=None) -> dict:
         this = statistics.median(x[key] for x in runs["this"])
         line = f"{key:<48}{this:>12.3f}"
         summary["median"][key] = {"this": this}
-        if "base" in runs:
+        if "base" in runs and key in runs["base"][0]:
             base = statistics.median(x[key] for x in runs["base"])
             ratio = statistics.median(a[key] / b[key] for a, b in zip(runs["this"], runs["base"], strict=True))
             line += f"{base:>12.3f}{ratio:>11.2f}"
@@ -160,7 +161,7 @@ def main(argv=None) -> dict:
         print(line)
     for k in checkouts:
         kern = statistics.median(x["kernel/cpu_us_per_system_step"] for x in runs[k])
-        for env_id in IDS:
+        for env_id in [i for i in IDS if f"{i}/tick_serial/cpu_us_per_env_step" in runs[k][0]]:
             tick = statistics.median(x[f"{env_id}/tick_serial/cpu_us_per_env_step"] for x in runs[k])
             print(f"{k}: {env_id} tick / kernel CPU per step: {tick / kern:.2f} (target <= 2)")
     if args.json:
