@@ -281,3 +281,28 @@ def test_reset_info_cost_is_zero_and_vector_env_reports_cost():
     for key in ("cost", "cost_reverse", "cost_overspeed"):
         assert infos[key].shape == (3,) and infos["_" + key].all()
     np.testing.assert_array_equal(infos["cost_reverse"], (infos["omega_table"] < 0.0).astype(float))
+
+
+def test_rig_v1_observation_and_reward_are_the_plain_numpy_ones_while_the_table_is_held():
+    """Observation 4 is the drive's torque, holding torque included, as info reports it (env_reference)."""
+    from drill_env.env_reference import observe_reference, reward_reference
+
+    env = gym.make("DrillStringRig-v1", obs_mode="full", randomize=None)
+    u = env.unwrapped
+    obs, info = env.reset(seed=3)
+    rec_obs, rec_info, rew, states = [obs], [info], [], [u._batch.state[0].copy()]
+    for k in range(1500):
+        a = np.array([-1.0, 0.0]) if (k // 300) % 2 == 0 else np.array([0.0, 0.5])
+        obs, r, _, _, info = env.step(a)
+        rec_obs.append(obs)
+        rec_info.append(info)
+        rew.append(r)
+        states.append(u._batch.state[0].copy())
+    states = np.array(states)
+    held = states[:, kernel.i_table_mode(N)] == kernel.TABLE_HELD
+    assert held.sum() > 50
+    assert np.all(np.array([i["torque_table"] for i in rec_info])[held] > 0.0)  # the drive holds with torque
+    want = observe_reference(rec_info, u.omega_ref, u.wob_ref, u.config, u._batch.episodes[0].noise_key, states)
+    np.testing.assert_allclose(np.array(rec_obs), want, rtol=2e-7, atol=1e-7)
+    np.testing.assert_allclose(rew, reward_reference(rec_info, u.omega_ref, u.wob_ref, u.config)[:, 0], rtol=1e-14,
+                               atol=1e-15)
