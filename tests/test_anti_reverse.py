@@ -306,3 +306,50 @@ def test_rig_v1_observation_and_reward_are_the_plain_numpy_ones_while_the_table_
     np.testing.assert_allclose(np.array(rec_obs), want, rtol=2e-7, atol=1e-7)
     np.testing.assert_allclose(rew, reward_reference(rec_info, u.omega_ref, u.wob_ref, u.config)[:, 0], rtol=1e-14,
                                atol=1e-15)
+
+
+def test_held_table_gives_way_when_the_holding_torque_reaches_the_rating():
+    """A held table, no WOB (a free bit turning backwards winds the string up): the holding torque grows
+    and the table gives way when it reaches the rating. T_hold(t) = M_01 a_1 + D_01 v_1 + K_01 u_1 of the
+    exact solution with node 0 fixed."""
+    t_max, dt, w_bit = 5600.0, 1e-3, -3.0
+    y, phase, t, status = _twisted_start()
+    y[0, kernel.i_wob_applied(N)] = 0.0
+    y[0, N:2 * N] = np.linspace(0.0, w_bit, N)
+    y[0, kernel.i_table_mode(N)] = kernel.TABLE_HELD
+    phase[0] = -1
+    sc = Scenario(wob_kn=100.0, rpm=W_REF * 30.0 / np.pi)
+    co = Controller(kp=0.0, ki=0.0, torque_min=0.0, torque_max=t_max)
+    ctrl = ctrl_row(sc, co, Actuators(anti_reverse=True))[None, :]
+    ctrl[0, kernel.C_WOB_CMD] = 0.0
+    law = law_row(BitRockLaw(source="eq6"), 100.0, False)[None, :]
+    n_steps = 3000
+    rec = np.zeros((1, n_steps, kernel.N_OUT))
+    kernel.advance(SP, y, phase, t, status, ctrl, law, dt, n_steps, rec, 1)
+    tt, w = rec[0, :, kernel.O_TIME], rec[0, :, kernel.O_OMEGA_TABLE]
+    # exact: nodes 1..n from the start, node 0 held
+    M, K = MODEL.mass.dense(), MODEL.stiffness.dense()
+    D = MODEL.damping_alpha * K
+    Mr, Kr, Dr = M[1:, 1:], K[1:, 1:], D[1:, 1:]
+    Mi = np.linalg.inv(Mr)
+    m = N - 1
+    A = np.zeros((2 * m, 2 * m))
+    A[:m, m:] = np.eye(m)
+    A[m:, :m] = -Mi @ Kr
+    A[m:, m:] = -Mi @ Dr
+    z = np.concatenate([-np.arange(1, N) * T_S / SP.k_el[0], np.linspace(0.0, w_bit, N)[1:]])
+    phi = expm(A * 1e-4)
+    t_hold, s = [], np.arange(0.0, 3.0, 1e-4)
+    for _ in s:
+        a = A[m:] @ z
+        t_hold.append(M[0, 1] * a[0] + D[0, 1] * z[m] + K[0, 1] * z[0])
+        z = phi @ z
+    t_hold = np.array(t_hold)
+    assert t_hold[0] < t_max < t_hold.max()  # starts near T_s (plus damping and inertia), rises past the rating
+    k = np.argmax(t_hold > t_max)
+    t_give = s[k - 1] + (t_max - t_hold[k - 1]) / (t_hold[k] - t_hold[k - 1]) * 1e-4
+    held = tt < t_give - dt
+    assert np.all(w[held] == 0.0)
+    np.testing.assert_allclose(rec[0, held, kernel.O_TORQUE_TABLE], np.interp(tt[held], s, t_hold), rtol=1e-5)
+    back = tt > t_give + dt
+    assert w[back][0] < 0.0 and rec[0, back, kernel.O_TORQUE_TABLE][0] == t_max  # given way, at the rating

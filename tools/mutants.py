@@ -32,6 +32,7 @@ DEFAULT_TESTS = (
     "tests/test_fe.py tests/test_energy.py tests/test_metrics.py tests/test_params.py tests/test_actuators.py "
     "tests/test_fast_vs_reference.py tests/test_env.py tests/test_env_fuzz.py tests/test_baselines.py "
     "tests/test_independent_physics.py tests/test_vector_env.py tests/test_obs_spec.py tests/test_rig_env.py "
+    "tests/test_anti_reverse.py tests/test_tick_bitwise.py "
     "-m 'not slow' -x -q -p no:cacheprovider "
     "-p no:xdist"
 )
@@ -105,6 +106,10 @@ MUTANTS = (
            "x = min(max(wob * 1e-3, _WOB_FIT_LO_KN), _WOB_FIT_HI_KN)", "x = wob * 1e-3"),
     Mutant("eq. (6) memo never refreshed", "drill_env/kernel.py",
            "if x != lw[L_EQ6_WOB_KN]:", "if lw[L_EQ6_WOB_KN] == 0.0:"),
+    Mutant("anti-reverse holding torque sign", "drill_env/kernel.py",
+           "lam = -dy[nd] / r[0]", "lam = dy[nd] / r[0]"),
+    Mutant("anti-reverse holds beyond the rating", "drill_env/kernel.py",
+           "return min(t_hold - t_own, c[C_TORQUE_MAX] - t_hold)", "return t_hold - t_own"),
     Mutant("torque lag exponent sign", "drill_env/kernel.py",
            "return command - d * np.exp(-s / tau)", "return command - d * np.exp(-s / (2.0 * tau))"),
     Mutant("slew limit ignored after the switch", "drill_env/kernel.py",
