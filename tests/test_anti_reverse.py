@@ -353,3 +353,23 @@ def test_held_table_gives_way_when_the_holding_torque_reaches_the_rating():
     np.testing.assert_allclose(rec[0, held, kernel.O_TORQUE_TABLE], np.interp(tt[held], s, t_hold), rtol=1e-5)
     back = tt > t_give + dt
     assert w[back][0] < 0.0 and rec[0, back, kernel.O_TORQUE_TABLE][0] == t_max  # given way, at the rating
+
+
+@pytest.mark.slow
+def test_simulate_fast_and_reference_agree_with_the_anti_reverse_on():
+    """A weak PI at 160 kN (the table turns back to -6 rpm without the anti-reverse): J, the held samples and
+    the energy balance of both integrators (~20 s for the reference)."""
+    sc, co = Scenario(wob_kn=160, t_end=30.0), Controller(kp=200, ki=100, torque_min=0.0, torque_max=40e3)
+    off = simulate(sc, co)
+    assert off["omega_table"].min() < -0.5
+    act = Actuators(anti_reverse=True)
+    fast, ref = simulate(sc, co, actuators=act), simulate(sc, co, actuators=act, integrator="reference")
+    e_start = MODEL.kinetic_energy(np.full(N, sc.omega_ref * sc.initial_rpm / sc.rpm))
+    for tr in (fast, ref):
+        assert tr["omega_table"].min() >= -1e-9 and (tr["omega_table"][0] == 0.0).sum() >= 20
+        e = {k: v[0] for k, v in tr.energy.items()}
+        stored = e["E_kin"] + e["E_strain"] - e_start
+        assert abs(e["W_in"] - e["W_damp"] - e["W_fric"] - stored) <= 2e-3 * e["W_in"]
+    assert abs(fast.metrics()["J"][0] - ref.metrics()["J"][0]) <= 0.003
+    held_f, held_r = fast["omega_table"][0] == 0.0, ref["omega_table"][0] == 0.0
+    assert np.mean(held_f != held_r) < 0.02
