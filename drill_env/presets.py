@@ -101,6 +101,11 @@ RIG = MappingProxyType({
 })
 
 
+#: ``DrillStringRig-v1``: :data:`RIG` with the drive's anti-reverse (the table never turns backwards: the drive
+#: holds it at 0 rpm up to its 40 kN m rating, as a top drive's anti-reverse does).
+RIG_V1 = MappingProxyType({**RIG, "anti_reverse": True})
+
+
 def rig_sensor_delay_ticks(control_dt: float) -> int:
     """The rig's measurement delay, :data:`RIG_SENSOR_DELAY_S` = 20 ms, in ticks of a controller running at
     ``control_dt``, rounded up (:func:`delay_ticks`; 2 at the default 10 ms tick, 1 at 0.1 s) -- what
@@ -116,5 +121,5 @@ def env_kwargs(preset) -> dict:
     return out
 
 
-__all__ = ["IDEAL", "RIG", "RIG_RANDOMIZE", "RIG_SENSOR_DELAY_S", "PresetDelay", "delay_ticks", "env_kwargs",
-           "rig_sensor_delay_ticks"]
+__all__ = ["IDEAL", "RIG", "RIG_V1", "RIG_RANDOMIZE", "RIG_SENSOR_DELAY_S", "PresetDelay", "delay_ticks",
+           "env_kwargs", "rig_sensor_delay_ticks"]

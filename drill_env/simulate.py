@@ -109,11 +109,12 @@ def ctrl_row(scenario: Scenario, controller: Controller, actuators: Actuators = 
     row[kernel.C_WOB_TAU] = actuators.wob_lag_s
     row[kernel.C_WOB_SLEW] = actuators.wob_slew_kn_s * 1e3
     row[kernel.C_WOB_MAX] = actuators.wob_max_kn * 1e3
+    row[kernel.C_ANTI_REVERSE] = 1.0 if actuators.anti_reverse else 0.0
     return kernel.set_actuator_flags(row)
 
 
 def law_row(law: BitRockLaw, wob_kn: float, dynamic_wob: bool) -> np.ndarray:
-    row = np.empty(kernel.N_LAW)
+    row = np.zeros(kernel.N_LAW)  # the eq. (6) memo starts empty (a WOB key of 0 never hits)
     a1, a2, beta = law.coefficients(wob_kn, dynamic_wob)
     row[kernel.L_A1], row[kernel.L_A2], row[kernel.L_BETA] = a1, a2, beta
     row[kernel.L_USE_FIT] = 1.0 if law.uses_fit(wob_kn, dynamic_wob) else 0.0
