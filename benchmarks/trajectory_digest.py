@@ -96,7 +96,8 @@ def digests() -> dict[str, str]:
         out[f"{env_id}/single-fail"] = single(env_id, {}, 2, 200, fail_at=120)
         out[f"{env_id}/vec64-serial"] = vector(env_id, 64, False, 3, 400, t_end=2.0)
         out[f"{env_id}/vec256-threads"] = vector(env_id, 256, True, 4, 300, t_end=1.5)
-    out["DrillStringRig-v0/single-tick50ms"] = single("DrillStringRig-v0", {"control_dt": 0.05, "t_end": 20.0, "sensor_delay_ticks": 2}, 6, 500)
+    tick50 = {"control_dt": 0.05, "t_end": 20.0, "sensor_delay_ticks": 2}  # a133cd0's preset delay, in ticks
+    out["DrillStringRig-v0/single-tick50ms"] = single("DrillStringRig-v0", tick50, 6, 500)
     out["DrillString-v0/table2-penalties"] = single(
         "DrillString-v0", {"friction_source": "table2", "wob_kn": 100.0, "torque_penalty": 0.3,
                            "wob_penalty": 1.0}, 5, 800)
