@@ -25,7 +25,7 @@ $(STAMP): pyproject.toml
 venv: $(STAMP)
 
 demo: $(STAMP)
-	$(PY) -m drill_env.demo --out results
+	$(PY) -m drill_env.paper_cases --out results
 	$(PY) evaluate.py --policy fig6 pi dynwob pi-tuned dynwob-tuned softspeed ztorque agents/pretrained/sac agents/pretrained/sac_rop agents/pretrained/cmaes_v0 agents/pretrained/cmaes_v0_rop --out results/eval_demo --report results/report.md
 	@echo "main job done: results/paper_cases.md, results/figure6.png, results/report.md"
 
@@ -47,7 +47,7 @@ mutants: $(STAMP)
 	$(PY) tools/mutants.py --json results/mutants.json
 
 scoreboard: $(STAMP)
-	$(PY) -m agents.scoreboard --out results/scoreboard
+	$(PY) -m evaluation.scoreboard --out results/scoreboard
 
 clean:
 	rm -rf .venv results runs .pytest_cache .ruff_cache

@@ -83,15 +83,8 @@ from agents.rundir import (
     write_timing,
 )
 from drill_env import ENV_ID
-from drill_env.cli import (
-    EXIT_FAILED,
-    EXIT_INTERRUPTED,
-    CLIError,
-    OneLineErrorParser,
-    check_output_dir,
-    guarded_main,
-    print_error,
-)
+from drill_env.cli import EXIT_FAILED, EXIT_INTERRUPTED, CLIError, OneLineErrorParser, guarded_main, print_error
+from drill_env.files import check_output_dir
 
 PROG = "train.py"
 #: Scenario kwargs that the env's ``randomize`` may draw; an explicit ``--env-kwargs`` value of one wins

@@ -12,8 +12,8 @@
 - :mod:`agents.callbacks`: SB3 callbacks (paper-scenario evaluation, periodic checkpoints, clean stop on
   SIGINT / SIGTERM)
 - :mod:`agents.warmup`: SAC with PI warm-up exploration
-- :mod:`agents.evaluation`, :mod:`agents.report`: policies side by side on the same scenarios, and what is written
-- :mod:`agents.animation`: an episode as a GIF / MP4 (``evaluate.py --render``)
+- :mod:`evaluation.plan`, :mod:`evaluation.report`: policies side by side on the same scenarios, and what is written
+- :mod:`evaluation.animation`: an episode as a GIF / MP4 (``evaluate.py --render``)
 - :mod:`agents.zoo`: our hyperparameters for ``python -m rl_zoo3.train -conf agents.zoo.<algo>``
 - :mod:`agents.ship`: copy a run into ``agents/pretrained/``
 - :mod:`agents.cmaes`, :mod:`agents.direct_policy`: direct policy search (``train.py --algo cmaes``)

@@ -12,33 +12,15 @@ from pathlib import Path
 import numpy as np
 from stable_baselines3.common.callbacks import BaseCallback
 
-from agents.episodes import episode_metrics, run_episode, run_episodes_vec
+from agents.predictor import SB3OnRaw, live_normalizer
 from agents.rundir import RunPaths, append_csv_row, read_timing, save_checkpoint, save_model
-from drill_env.cli import StopFlag, atomic_output
+from drill_env.cli import StopFlag
+from drill_env.files import atomic_output
 from drill_env.metrics import METRIC_NAMES
+from drill_env.rollout import episode_metrics, run_episode, run_episodes_vec
 
 #: per-evaluation rows of a run (:meth:`PaperEvalCallback._log_progress`)
 EVAL_PROGRESS_FILE = "eval_progress.csv"
-
-
-class _PolicyOnRaw:
-    """predict() on raw observations of a model trained behind VecNormalize (and an observation history,
-    :mod:`agents.obs_history`, when ``lags``)."""
-
-    def __init__(self, model, lags: tuple[int, ...] = ()):
-        from agents.obs_history import PredictHistory
-
-        self.model = model
-        self.history = PredictHistory(lags) if lags else None
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        vn = self.model.get_vec_normalize_env()
-        x = np.asarray(obs, dtype=np.float32)
-        if self.history is not None:
-            x = self.history(x, episode_start)
-        if vn is not None:
-            x = vn.normalize_obs(x)
-        return self.model.predict(x, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
 class PaperEvalCallback(BaseCallback):
@@ -153,7 +135,7 @@ class PaperEvalCallback(BaseCallback):
                 )
 
     def _episodes(self, wob_kn: float) -> list[dict[str, np.ndarray]]:
-        policy = _PolicyOnRaw(self.model, self.history_lags)
+        policy = SB3OnRaw(self.model, live_normalizer(self.model), self.history_lags)
         seeds = [self.seed + ep for ep in range(self.n_episodes)]
         options = {"wob_kn": wob_kn}
         if self.vector_env is not None:

@@ -80,7 +80,8 @@ from agents.direct_policy import (
 )
 from agents.rundir import RunPaths, append_csv_row, command_line, write_timing
 from drill_env import ENV_ID
-from drill_env.cli import EXIT_INTERRUPTED, CLIError, OneLineErrorParser, StopFlag, atomic_output, guarded_main
+from drill_env.cli import EXIT_INTERRUPTED, CLIError, OneLineErrorParser, StopFlag, guarded_main
+from drill_env.files import atomic_output
 
 ALGO = "cmaes"
 PROG = "train.py"
@@ -381,24 +382,19 @@ class BatchEvaluator:
 
 
 def episode_j(env, policy, seed: int | None = None, options: dict | None = None) -> float:
-    """J of one episode of ``policy`` (SB3 ``predict``) on a single env, accumulated exactly as
-    :meth:`BatchEvaluator.evaluate` does (the reference its batched evaluation is tested against)."""
-    obs, info = env.reset(seed=seed, options=options)
-    u = env.unwrapped
-    e0 = abs(info["omega_bit"] - u.omega_ref) / u.omega_ref
-    sum_e, e_last, n = np.float64(0.0), np.float64(0.0), 0
-    state, start = None, np.ones(1, dtype=bool)
-    while True:
-        action, state = policy.predict(obs, state=state, episode_start=start)
-        start = np.zeros(1, dtype=bool)
-        obs, _, term, trunc, info = env.step(action)
-        e = np.float64(-info["reward_deviation"])
-        sum_e = sum_e + e
-        e_last = e
-        n += 1
-        if term or trunc:
-            break
-    return float(j_index(sum_e, e0, e_last, u.config.n_ticks))
+    """J of one episode of ``policy`` (SB3 ``predict``) on a single env (:func:`drill_env.rollout.run_episode`),
+    accumulated exactly as :meth:`BatchEvaluator.evaluate` does (the reference its batched evaluation is
+    tested against)."""
+    from drill_env.rollout import run_episode
+
+    traj = run_episode(env, policy, seed=seed, options=options, step_keys=("reward_deviation",))
+    w_ref = traj["omega_ref"]
+    e0 = abs(traj["omega_bit"][0] - w_ref) / w_ref
+    sum_e, e_last = np.float64(0.0), np.float64(0.0)
+    for d in traj["reward_deviation"]:
+        e_last = np.float64(-d)
+        sum_e = sum_e + e_last
+    return float(j_index(sum_e, e0, e_last, traj["n_ticks"]))
 
 
 # --------------------------------------------------------------------------------------------------

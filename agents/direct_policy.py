@@ -46,7 +46,7 @@ evaluation of a population equals each candidate's own episode in ``gymnasium.ma
 
 **Policy file** (:meth:`DirectPolicy.save`): JSON with the format tag, the policy config (features,
 schedule, class, env interface) and the parameter vector (Python floats round-trip exactly); no pickle, no
-code. :func:`load_direct_agent` makes it an agent for ``evaluate.py``.
+code. :func:`agents.loading.load_direct_agent` makes it an agent for ``evaluate.py``.
 """
 
 from __future__ import annotations
@@ -59,8 +59,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.loading import LoadedAgent
-from drill_env.env import ANGLE_SCALE, OBS_INDEX, OMEGA_SCALE
+from drill_env.observation import ANGLE_SCALE, OBS_INDEX, OMEGA_SCALE
 from drill_env.params import DrillString
 
 FORMAT = "drill_env.direct_policy/1"
@@ -508,7 +507,7 @@ class DirectPolicy:
     def observation_space(self):
         from gymnasium import spaces
 
-        from drill_env._envstep import obs_bounds
+        from drill_env.observation import obs_bounds
 
         lo, hi = obs_bounds(DrillString().n_elements, self.config.obs_mode == "full")
         return spaces.Box(lo, hi, dtype=np.float32)
@@ -609,21 +608,3 @@ def load_policy_file(path: str | Path) -> DirectPolicy:
         return DirectPolicy.load(f)
     except ValueError as exc:
         raise CLIError(str(exc)) from None
-
-
-def load_direct_agent(path: str | Path, name: str | None = None):
-    """A :class:`agents.loading.LoadedAgent` acting with the direct policy of ``path``; CLIError if unusable."""
-    policy = load_policy_file(path)
-    f = policy_file(path)
-    path = Path(path)
-    label = name or (path.stem if path.is_file() else path.name)
-    agent = DirectAgent(label, policy, None, 10.0, 1e-8, policy.config.interface(), "cmaes", f)
-    agent.settings_from = "policy file"  # the file carries the interface (tick, action scaling); no normalization
-    return agent
-
-
-class DirectAgent(LoadedAgent):
-    """A direct policy as a loaded agent: ``predict`` passes the history state and ``episode_start`` on."""
-
-    def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        return self.model.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)

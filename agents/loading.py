@@ -1,5 +1,6 @@
-"""Loading a saved agent (run folder, pretrained folder or model zip) to act on raw observations, and
-checking that it fits an env.
+"""The one loader of saved agents -- an SB3 run folder, pretrained folder, model zip or rl-zoo run, or a
+direct policy file (:mod:`agents.direct_policy`) -- ready to act on raw observations, and checking that an
+agent fits an env.
 """
 
 from __future__ import annotations
@@ -12,50 +13,47 @@ import numpy as np
 
 from agents.config import ALGOS, algo_class, read_config
 from agents.envs import agent_env_kwargs
+from agents.predictor import SB3OnRaw, stats_normalizer
 from agents.rundir import CKPT_RE, RunPaths, checkpoint_paths, latest_checkpoint, read_meta
 from drill_env.cli import CLIError
 
 
 @dataclass
 class LoadedAgent:
-    """A saved SB3 model ready to act on raw observations of the env it was trained on."""
+    """A saved agent ready to act on raw observations of the env it was trained on: where it came from, the
+    interface it was trained with, and its ``policy`` (:class:`agents.predictor.RawObsPolicy`): an SB3 model
+    behind its frozen observation statistics and history (:class:`agents.predictor.SB3OnRaw`, built from the
+    fields when not given), or a direct policy (:class:`agents.direct_policy.DirectPolicy`)."""
 
     name: str
-    model: Any
-    obs_rms: Any  #: VecNormalize RunningMeanStd of observations, or None
-    clip_obs: float
-    epsilon: float
+    model: Any  #: the object with the trained ``observation_space`` / ``action_space`` (the SB3 model)
     env_kwargs: dict[str, Any]  #: agent-interface env kwargs from the training config
     algo: str
     path: Path
-    #: where the training settings came from: "model" (the zip carries them), "config.yml" (beside it) or
-    #: "" (a bare model: tick, action scaling and normalization unknown)
+    #: where the training settings came from: "model" (the zip carries them), "config.yml" (beside it), "policy
+    #: file", "rl-zoo config" or "" (a bare model: tick, action scaling and normalization unknown)
     settings_from: str = ""
+    obs_rms: Any = None  #: VecNormalize RunningMeanStd of observations, or None
+    clip_obs: float = 10.0
+    epsilon: float = 1e-8
     #: observation-history lags in ticks (:mod:`agents.obs_history`; empty: the plain observation)
     history_lags: tuple = ()
+    policy: Any = None  #: what acts (:class:`agents.predictor.RawObsPolicy`)
 
     def __post_init__(self):
-        from agents.obs_history import PredictHistory
-
-        self._history = PredictHistory(self.history_lags) if self.history_lags else None
+        if self.policy is None:
+            norm = None
+            if self.obs_rms is not None:
+                norm = stats_normalizer(self.obs_rms.mean, self.obs_rms.var, self.clip_obs, self.epsilon)
+            self.policy = SB3OnRaw(self.model, norm, self.history_lags)
 
     @property
     def bare(self) -> bool:
         """True for a model with neither a config nor settings of its own."""
         return not self.settings_from
 
-    def normalize(self, obs: np.ndarray) -> np.ndarray:
-        if self.obs_rms is None:
-            return obs
-        z = (obs - self.obs_rms.mean) / np.sqrt(self.obs_rms.var + self.epsilon)
-        return np.clip(z, -self.clip_obs, self.clip_obs).astype(np.float32)
-
     def predict(self, obs, state=None, episode_start=None, deterministic=True):
-        x = np.asarray(obs, dtype=np.float32)
-        if self._history is not None:
-            x = self._history(x, episode_start)
-        action, _ = self.model.predict(self.normalize(x), deterministic=deterministic)
-        return action, state
+        return self.policy.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
 def resolve_model_files(path: Path) -> tuple[Path, Path | None, Path | None]:
@@ -155,7 +153,7 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
     """Load a saved agent (run folder, pretrained folder or model zip); CLIError on anything unusable."""
     import zipfile
 
-    from agents.direct_policy import load_direct_agent, policy_file
+    from agents.direct_policy import policy_file
 
     if policy_file(path) is not None:  # a direct-search policy (train.py --algo cmaes): a JSON file, no SB3 model
         return load_direct_agent(path, name=name)
@@ -215,18 +213,20 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
         lags = history_lags(cfg)
     except ValueError as exc:
         raise CLIError(f"{cfg_path or model_path}: {exc}") from None
-    return LoadedAgent(
-        label,
-        model,
-        obs_rms,
-        clip_obs,
-        eps,
-        agent_env_kwargs(cfg.get("env_kwargs", {})),
-        algo,
-        model_path,
-        settings_from,
-        lags,
-    )
+    return LoadedAgent(label, model, agent_env_kwargs(cfg.get("env_kwargs", {})), algo, model_path, settings_from,
+                       obs_rms=obs_rms, clip_obs=clip_obs, epsilon=eps, history_lags=lags)
+
+
+def load_direct_agent(path: str | Path, name: str | None = None) -> LoadedAgent:
+    """A direct policy (``train.py --algo cmaes``: a policy file, run folder or shipped folder) as a loaded
+    agent; CLIError if unusable. The file carries the interface (tick, action scaling); no normalization."""
+    from agents.direct_policy import load_policy_file, policy_file
+
+    policy = load_policy_file(path)
+    path = Path(path)
+    label = name or (path.stem if path.is_file() else path.name)
+    return LoadedAgent(label, policy, policy.config.interface(), "cmaes", policy_file(path), "policy file",
+                       policy=policy)
 
 
 @dataclass

@@ -5,7 +5,7 @@ The training config key ``obs_history: {lags_s: [0.5, 1.0, 1.5, 2.0]}`` makes th
 
     x_k = [o_k, o_{k - L_1}, ..., o_{k - L_m}],   L_i = round(lag_i / control_dt) ticks,
 
-the current observation first (so its channels keep their :data:`drill_env.env.OBS_INDEX` positions), and
+the current observation first (so its channels keep their :data:`drill_env.observation.OBS_INDEX` positions), and
 before the episode has L_i ticks the first observation of the episode in place of the missing ones (the
 direct policies of :mod:`agents.direct_policy` use the same rule).
 

@@ -126,7 +126,7 @@ def write_timing(run: RunPaths, algo: str, seed: int, wall_s: float, env_steps: 
     ``add`` the numbers are added to those already in the file (a resumed SB3 run)."""
     import json
 
-    from drill_env.cli import atomic_write_text
+    from drill_env.files import atomic_write_text
 
     old = read_timing(run.root) if add else None
     if old:
@@ -226,7 +226,7 @@ def save_model(model, model_path: Path, vecnormalize_path: Path) -> Path | None:
     """Save ``model`` (stamped with its current normalization, :func:`stamp`) and, when it trains behind
     VecNormalize, its statistics; the statistics' path or None. Each file is written under a temporary
     name and renamed, so that a kill mid-save never leaves a truncated model or statistics file."""
-    from drill_env.cli import atomic_output
+    from drill_env.files import atomic_output
 
     stamp(model)
     with atomic_output(model_path) as tmp:
@@ -242,7 +242,7 @@ def save_model(model, model_path: Path, vecnormalize_path: Path) -> Path | None:
 def save_checkpoint(model, ckpt_dir: Path) -> Checkpoint:
     """Save model, replay buffer (off-policy) and VecNormalize stats under CheckpointCallback's names."""
     ckpt_dir.mkdir(parents=True, exist_ok=True)
-    from drill_env.cli import atomic_output
+    from drill_env.files import atomic_output
 
     c = checkpoint_paths(ckpt_dir, int(model.num_timesteps))
     rb = None

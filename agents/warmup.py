@@ -33,7 +33,7 @@ class PIWarmup:
         noise: float = 0.1,
         seed: int = 0,
     ):
-        from drill_env.env import OBS_INDEX
+        from drill_env.observation import OBS_INDEX
 
         self.n_envs = n_envs
         self.kp_range = (float(kp[0]), float(kp[1]))

@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from drill_env.env import ANGLE_SCALE, OBS_INDEX, OMEGA_SCALE, WOB_SCALE
+from drill_env.observation import ANGLE_SCALE, OBS_INDEX, OMEGA_SCALE, WOB_SCALE
 from drill_env.paper import PAPER_CASES, PAPER_KW_KNS
 from drill_env.params import LIMITS, DrillString, Limit
 

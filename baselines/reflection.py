@@ -35,8 +35,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from drill_env import kernel
-from drill_env.env import ANGLE_SCALE, OMEGA_SCALE, WOB_SCALE
 from drill_env.fe import assemble
+from drill_env.observation import ANGLE_SCALE, OMEGA_SCALE, WOB_SCALE
 from drill_env.params import RPM_TO_RAD_S, Controller, DrillString, Scenario
 from drill_env.simulate import ctrl_row, initial_state
 

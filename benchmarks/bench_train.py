@@ -5,8 +5,8 @@ algorithm's runs first beat the best classical baseline at all four paper WOBs.
     python benchmarks/bench_train.py [--steps 8000] [--control-dt 0.1] [--repeats 2]
     python benchmarks/bench_train.py --time-to-beat runs/scoreboard/*_seed* [--bare-rows 216]
 
-**Time to beat** (:mod:`agents.time_to_beat`): the targets are the lowest J of the classical baselines (paper,
-tuned, industrial) at 100 / 120 / 140 / 160 kN, 100 rpm, computed here through ``agents.evaluation``; each run
+**Time to beat** (:mod:`evaluation.time_to_beat`): the targets are the lowest J of the classical baselines (paper,
+tuned, industrial) at 100 / 120 / 140 / 160 kN, 100 rpm, computed here through ``evaluation.plan``; each run
 folder's own per-evaluation record (SB3: ``eval_progress.csv``, every ``eval_freq`` steps; cmaes:
 ``progress.csv``, every generation) gives the first point at which J is below the target at every WOB, its
 training wall time (evaluations included) and env steps. For direct-search runs it also prints generations per
@@ -130,7 +130,7 @@ def _grad_steps(model) -> int:
 
 
 def time_to_beat(runs: list[str], bare_rows: int) -> int:
-    from agents.time_to_beat import PAPER_WOBS, best_baseline_j, best_ratio, first_beat, read_progress
+    from evaluation.time_to_beat import PAPER_WOBS, best_baseline_j, best_ratio, first_beat, read_progress
 
     best = best_baseline_j()
     targets = {w: best[w][1] for w in PAPER_WOBS}

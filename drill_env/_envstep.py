@@ -102,30 +102,21 @@ N_STRING = 4
 SET_OBS_BOUNDS = 10
 
 # --------------------------------------------------------------------------------------------------
-# observation (documented in DrillStringEnv's docstring; plain-numpy statement in env_reference)
-OMEGA_SCALE = 100.0 / RAD_S_TO_RPM  #: 100 rpm in rad/s
-WOB_SCALE = 100e3  #: 100 kN in N
-ANGLE_SCALE = 100.0  #: rad
-TWIST_SCALE = 10.0  #: rad
-OBS_LIMIT = 50.0  #: bound of the unbounded (scaled) channels
-
-SURFACE_NAMES = (
-    "table_speed",  # w_t / 100 rpm
-    "table_speed_error",  # (w_t - w_ref) / w_ref
-    "table_accel",  # (w_t - w_t of the previous tick) / (control_dt w_ref), 1/s
-    "angle_error",  # (w_ref t - theta_t) / 100 rad
-    "table_torque",  # T_t / T_max
-    "wob_error",  # (WOB - WOB_ref) / WOB_ref
-    "omega_ref",  # w_ref / 100 rpm
-    "wob_ref",  # WOB_ref / 100 kN
-    "time",  # t / t_end
+# observation (documented in DrillStringEnv's docstring; plain-numpy statement in env_reference): the layout
+# and scales are plain data in drill_env.observation
+from .observation import (  # noqa: E402, F401  (re-exported for env, vector_env, env_reference)
+    ANGLE_SCALE,
+    N_MEASURED,
+    N_SURFACE,
+    OBS_LIMIT,
+    OMEGA_SCALE,
+    SURFACE_HIGH,
+    SURFACE_LOW,
+    SURFACE_NAMES,
+    TWIST_SCALE,
+    WOB_SCALE,
+    obs_bounds,
 )
-N_SURFACE = len(SURFACE_NAMES)
-#: Channels 0 .. N_MEASURED - 1 come from the rig's sensors (noise and delay apply to them); the others
-#: are the set points and the clock, known exactly.
-N_MEASURED = 6
-SURFACE_LOW = (-OBS_LIMIT, -OBS_LIMIT, -OBS_LIMIT, -OBS_LIMIT, 0.0, -1.0, 0.0, 0.0, 0.0)
-SURFACE_HIGH = (OBS_LIMIT, OBS_LIMIT, OBS_LIMIT, OBS_LIMIT, 1.0, 1.0, 10.0, 10.0, 1.0)
 
 # sensor noise: standard deviation = SET_NOISE times these references of the four measured quantities
 NOISE_ANGLE_S = 1.0  #: the angle's reference is the angle turned in this many seconds at w_ref
@@ -134,16 +125,6 @@ _GOLDEN = 0x9E3779B97F4A7C15
 _MIX1 = 0xBF58476D1CE4E5B9
 _MIX2 = 0x94D049BB133111EB
 NOISE_PER_TICK = 4  #: uniforms (two Box-Muller pairs) per tick: speed, angle, torque, WOB
-
-
-def obs_bounds(n_elements: int, full: bool) -> tuple[np.ndarray, np.ndarray]:
-    """(low, high) of the observation: the surface channels, then with ``full`` the downhole ones."""
-    lo, hi = list(SURFACE_LOW), list(SURFACE_HIGH)
-    if full:
-        n, lim = n_elements, OBS_LIMIT
-        lo += [-lim, 0.0] + [-lim] * n + [-lim] * (n - 1)
-        hi += [lim, 1.0] + [lim] * n + [lim] * (n - 1)
-    return np.array(lo, dtype=np.float32), np.array(hi, dtype=np.float32)
 
 
 @jit(inline="always")

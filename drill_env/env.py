@@ -21,10 +21,10 @@ from . import _envstep as envstep
 from . import kernel
 from .batch import SystemBatch
 from .env_config import EnvConfig, draw_system
+from .observation import OBS_INDEX
 from .params import BitRockLaw, DrillString, Scenario
 
 #: Index of each surface observation channel (see the DrillStringEnv docstring).
-OBS_INDEX = {name: i for i, name in enumerate(envstep.SURFACE_NAMES)}
 INFO_NAMES = envstep.INFO_NAMES
 OMEGA_SCALE, WOB_SCALE = envstep.OMEGA_SCALE, envstep.WOB_SCALE
 ANGLE_SCALE, TWIST_SCALE = envstep.ANGLE_SCALE, envstep.TWIST_SCALE

@@ -105,7 +105,7 @@ def run_cli(argv: Sequence[str] | None = None) -> dict:
     themselves), before any work. A run whose state went non-finite returns ``status`` "non-finite state"
     and an ``error`` line, prints its JSON (metrics null) with ``--json`` and writes no plot.
     """
-    from .cli import check_image_path, json_safe
+    from .files import check_image_path, json_safe
 
     args = build_parser().parse_args(argv)
     scenario = Scenario(wob_kn=args.wob_kn, rpm=args.rpm, initial_rpm=args.initial_rpm, t_end=args.t_end)
@@ -147,7 +147,7 @@ def run_cli(argv: Sequence[str] | None = None) -> dict:
             print(json.dumps(json_safe(result), allow_nan=False))
         return result
     if plot is not None:
-        from .cli import atomic_output
+        from .files import atomic_output
         from .render import plot_response
 
         with atomic_output(plot) as tmp:

@@ -13,7 +13,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from drill_env import cli, demo, simulate_cli
+from drill_env import cli, files, simulate_cli
+from drill_env import paper_cases as demo
 from drill_env import simulate as sim
 from drill_env.params import LIMITS
 
@@ -132,7 +133,7 @@ def test_simulate_error_is_one_prefixed_line(args, fragment):
 def test_demo_error_is_one_prefixed_line(tmp_path):
     p = _run("--bogus", module="drill_env.demo")
     assert p.returncode == 2
-    _one_error_line(p.stderr, "python -m drill_env.demo")
+    _one_error_line(p.stderr, "python -m drill_env.paper_cases")
 
 
 # --------------------------------------------------------------------------------------------------
@@ -181,8 +182,8 @@ def test_demo_bad_out_is_refused_before_the_work(kind, bad_out, monkeypatch, cap
 
     monkeypatch.setattr(demo, "warm_up", no_work)
     assert demo.main(["--out", str(out)]) == 2
-    assert _one_error_line(capsys.readouterr().err, "python -m drill_env.demo").startswith(
-        f"python -m drill_env.demo: error: --out {out}")
+    assert _one_error_line(capsys.readouterr().err, "python -m drill_env.paper_cases").startswith(
+        f"python -m drill_env.paper_cases: error: --out {out}")
 
 
 def test_demo_interrupted_writes_none_of_its_files(tmp_path, monkeypatch, capsys):
@@ -195,7 +196,7 @@ def test_demo_interrupted_writes_none_of_its_files(tmp_path, monkeypatch, capsys
     monkeypatch.setattr(render, "plot_response", interrupted)
     out = tmp_path / "demo"
     assert demo.main(["--out", str(out)]) == 130
-    assert "interrupted" in _one_error_line(capsys.readouterr().err, "python -m drill_env.demo")
+    assert "interrupted" in _one_error_line(capsys.readouterr().err, "python -m drill_env.paper_cases")
     assert list(out.iterdir()) == []
 
 
@@ -235,20 +236,20 @@ sys.exit(simulate_cli.main(["--integrator", "reference", "--t-end", "1000", "--j
 
 
 def test_check_output_file_suffixes_and_default(tmp_path):
-    assert cli.check_image_path(tmp_path / "a") == tmp_path / "a.png"
-    assert cli.check_image_path(tmp_path / "new" / "b.PDF") == tmp_path / "new" / "b.PDF"
+    assert files.check_image_path(tmp_path / "a") == tmp_path / "a.png"
+    assert files.check_image_path(tmp_path / "new" / "b.PDF") == tmp_path / "new" / "b.PDF"
     assert not (tmp_path / "new").exists()  # checking creates nothing
     with pytest.raises(cli.CLIError, match="no file type"):
-        cli.check_output_file(tmp_path / "c", "--report", suffixes=["md"])
+        files.check_output_file(tmp_path / "c", "--report", suffixes=["md"])
     (tmp_path / "a.png").mkdir()
     with pytest.raises(cli.CLIError, match="is a folder"):
-        cli.check_image_path(tmp_path / "a")
+        files.check_image_path(tmp_path / "a")
 
 
 def test_check_output_dir(tmp_path):
-    assert cli.check_output_dir(tmp_path / "x" / "y") == tmp_path / "x" / "y"
+    assert files.check_output_dir(tmp_path / "x" / "y") == tmp_path / "x" / "y"
     assert not (tmp_path / "x").exists()
-    cli.check_output_dir(tmp_path / "x" / "y", create=True)
+    files.check_output_dir(tmp_path / "x" / "y", create=True)
     assert (tmp_path / "x" / "y").is_dir() and list((tmp_path / "x" / "y").iterdir()) == []
 
 
@@ -256,12 +257,12 @@ def test_atomic_outputs_all_or_nothing(tmp_path):
     a, b, stale = tmp_path / "a.txt", tmp_path / "b.png", tmp_path / "old.png"
     a.write_text("old a")
     stale.write_text("old figure")
-    with pytest.raises(RuntimeError), cli.atomic_outputs([a, b], remove=[stale]) as (ta, tb):
+    with pytest.raises(RuntimeError), files.atomic_outputs([a, b], remove=[stale]) as (ta, tb):
         ta.write_text("new a")
         raise RuntimeError("failed before the second file")
     assert a.read_text() == "old a" and not b.exists() and stale.exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["a.txt", "old.png"]
-    with cli.atomic_outputs([a, b], remove=[stale]) as (ta, tb):
+    with files.atomic_outputs([a, b], remove=[stale]) as (ta, tb):
         assert ta.suffix == ".txt" and tb.suffix == ".png"
         ta.write_text("new a")
         tb.write_text("new b")
@@ -279,7 +280,7 @@ def _umask() -> int:
 def test_json_safe():
     import numpy as np
 
-    got = cli.json_safe({"a": float("nan"), "b": [np.float64(1.5), np.inf], "c": np.array([1, 2]), "d": "x"})
+    got = files.json_safe({"a": float("nan"), "b": [np.float64(1.5), np.inf], "c": np.array([1, 2]), "d": "x"})
     assert got == {"a": None, "b": [1.5, None], "c": [1, 2], "d": "x"}
     json.dumps(got, allow_nan=False)
 
@@ -292,7 +293,7 @@ def test_demo_folder_in_place_of_a_result_file(tmp_path, monkeypatch, capsys):
 
     monkeypatch.setattr(demo, "warm_up", no_work)
     assert demo.main(["--out", str(tmp_path)]) == 2
-    assert "figure6.png is a folder" in _one_error_line(capsys.readouterr().err, "python -m drill_env.demo")
+    assert "figure6.png is a folder" in _one_error_line(capsys.readouterr().err, "python -m drill_env.paper_cases")
 
 
 def test_non_finite_run_writes_no_plot(tmp_path, monkeypatch, capsys):

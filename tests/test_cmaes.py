@@ -22,8 +22,8 @@ import drill_env  # noqa: F401
 import train
 from agents.cmaes import BatchEvaluator, EvalSpec, TrainState, episode_j, latest_checkpoint, wants_cmaes
 from agents.direct_policy import DirectPolicy, PolicyConfig, initial_params
-from agents.episodes import episode_metrics, run_episode
 from agents.loading import load_agent
+from drill_env.rollout import episode_metrics, run_episode
 
 ROOT = Path(__file__).resolve().parents[1]
 #: two scenarios, 2 s episodes, 4 candidates: a generation in a fraction of a second
@@ -181,7 +181,7 @@ def test_smoke_train_save_reload_evaluate(tmp_path, capsys):
     assert agent.algo == "cmaes" and agent.env_kwargs["control_dt"] == 0.01
     # evaluate.py runs the saved policy; its J is the J the trainer recorded for that candidate
     out = tmp_path / "eval"
-    import evaluate
+    import evaluation.cli as evaluate
 
     assert evaluate.main(["--policy", str(run), "--wob-kn", "120", "160", "--t-end", "2", "--out", str(out),
                           "--no-plots"]) == 0

@@ -11,7 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import evaluate
+import evaluation.cli as evaluate
 from drill_env.metrics import METRIC_NAMES
 from drill_env.params import BitRockLaw, Controller, Scenario
 from drill_env.simulate import simulate

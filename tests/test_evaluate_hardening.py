@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 from conftest import one_line
 
-import evaluate
+import evaluation.cli as evaluate
 
 ROOT = Path(__file__).resolve().parents[1]
 
@@ -319,7 +319,7 @@ def test_every_baseline_and_the_rig_env_through_evaluate(tmp_path):
     the nominal scenario, --randomize draws episodes around it; the report names env and law."""
     import csv
 
-    import evaluate
+    import evaluation.cli as evaluate
 
     out = tmp_path / "rig"
     assert evaluate.main(["--env", "DrillStringRig-v0", "--policy", "pi", "softspeed", "ztorque", "--wob-kn", "120",
@@ -334,7 +334,7 @@ def test_every_baseline_and_the_rig_env_through_evaluate(tmp_path):
 
 
 def test_unknown_policy_name_is_one_line(capsys):
-    import evaluate
+    import evaluation.cli as evaluate
 
     assert evaluate.main(["--policy", "softsped", "--wob-kn", "120", "--t-end", "1", "--no-plots"]) == 2
     assert "softsped" in capsys.readouterr().err

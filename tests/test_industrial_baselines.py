@@ -207,7 +207,7 @@ def test_registry_names_and_bad_names():
 
 
 def test_industrial_baselines_run_an_episode_through_the_vector_env():
-    from baselines.rollout import run_episodes
+    from drill_env.rollout import run_episodes
 
     m = run_episodes(None, num_envs=2, env_kwargs={"wob_kn": 100.0, "t_end": 20.0},
                      make_policy=lambda v: ZTorquePolicy.for_env(v, impedance_factor=np.array([1.0, 2.0])))
@@ -216,8 +216,8 @@ def test_industrial_baselines_run_an_episode_through_the_vector_env():
 
 
 def test_table_cli_marks_the_best_and_scores_through_the_env(tmp_path, capsys):
-    from baselines.rollout import run_episodes
-    from baselines.table import main
+    from drill_env.rollout import run_episodes
+    from evaluation.baseline_table import main
 
     out = tmp_path / "t"
     assert main(["--wob-kn", "100", "--policies", "pi", "ztorque", "--no-rig", "--t-end", "5", "--out", str(out)]) == 0
@@ -231,5 +231,5 @@ def test_table_cli_marks_the_best_and_scores_through_the_env(tmp_path, capsys):
     assert f"| **{best}** (best) |" in (out / "table.md").read_text()
     assert main(["--policies", "pi", "lqr", "--out", str(out)]) == 2
     err = capsys.readouterr().err.strip().splitlines()
-    assert err == ["python -m baselines.table: error: baseline = 'lqr' is not allowed; allowed: pi, dynwob, fig6, "
-                   "pi-tuned, dynwob-tuned, softspeed, ztorque"]
+    assert err == ["python -m evaluation.baseline_table: error: baseline = 'lqr' is not allowed; allowed: pi, "
+                   "dynwob, fig6, pi-tuned, dynwob-tuned, softspeed, ztorque"]

@@ -194,10 +194,10 @@ def test_make_vec_conforms_is_deterministic_and_pickles(env_id):
 def test_rig_sensor_delay_is_20_ms_in_every_policy_tick():
     """The rig's delay is a time (20 ms): its registered 2 ticks at the default tick, and what the evaluation
     gives a policy of another tick (rounded up, never shorter) unless the policy sets its own."""
-    from agents.evaluation import EvalPlan, PolicySpec
     from drill_env import RIG_ENV_ID
     from drill_env.env_config import EnvConfig
     from drill_env.presets import RIG, rig_sensor_delay_ticks
+    from evaluation.plan import EvalPlan, PolicySpec
 
     assert RIG["sensor_delay_ticks"] == rig_sensor_delay_ticks(EnvConfig.control_dt) == 2
     plan = EvalPlan(wobs=[120.0], rpms=[100.0], env_id=RIG_ENV_ID)

@@ -1,5 +1,5 @@
-"""The scoreboard (python -m agents.scoreboard, evaluate.py --scoreboard): end to end on a quick run, its
-numbers against agents.evaluation's and rliable's, the labels of the agents and the one-line errors."""
+"""The scoreboard (python -m evaluation.scoreboard, evaluate.py --scoreboard): end to end on a quick run, its
+numbers against evaluation.plan's and rliable's, the labels of the agents and the one-line errors."""
 
 from __future__ import annotations
 
@@ -14,9 +14,9 @@ import numpy as np
 import pytest
 
 from agents import scoreboard
-from agents.scoreboard.discover import agent_info, seed_runs
-from agents.scoreboard.runs import rig_randomize
-from agents.scoreboard.stats import interval
+from evaluation.scoreboard.discover import agent_info, seed_runs
+from evaluation.scoreboard.runs import rig_randomize
+from evaluation.scoreboard.stats import interval
 from tests.conftest import one_line
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -57,7 +57,7 @@ def test_end_to_end_outputs(quick_board):
                  "bit_rpm_rig.png"):
         assert (out / name).stat().st_size > 0, name
     md = (out / "scoreboard.md").read_text()
-    assert "python -m agents.scoreboard --quick --baselines pi" in md
+    assert "python -m evaluation.scoreboard --quick --baselines pi" in md
     assert "eq. (6)" in md and "seeds 0..2" in md
     assert "`cmaes_v0` (warm-started)" in md and "`cmaes_v0` (warm-started, trained on v0)" in md
     assert "![J per WOB on DrillString-v0](J_v0.png)" in md
@@ -118,9 +118,10 @@ def test_seed_spread(quick_board):
 
 
 def test_j_equals_agents_evaluation(quick_board):
-    """The J of the scoreboard is agents.evaluation's for the same policy and scenario (v0, rig nominal, rig
+    """The J of the scoreboard is evaluation.plan's for the same policy and scenario (v0, rig nominal, rig
     randomized episodes with the same seeds), to 1e-12."""
-    from agents.evaluation import EvalPlan, evaluate, resolve_policies
+    from evaluation.plan import EvalPlan, resolve_policies
+    from evaluation.run import evaluate
 
     out, board = quick_board
     specs = resolve_policies(["pi", str(CMAES)], "cpu")
@@ -208,7 +209,7 @@ def test_bad_input_is_one_line(argv, expected, tmp_path, capsys):
     out = tmp_path / "out"
     assert scoreboard.main([*argv, "--out", str(out), "--no-progress"]) == 2
     line = one_line(capsys.readouterr().err)
-    assert line.startswith("python -m agents.scoreboard: error: ") and expected in line
+    assert line.startswith("python -m evaluation.scoreboard: error: ") and expected in line
     assert not out.exists()
 
 
@@ -220,7 +221,7 @@ def test_bad_out_is_one_line(kind, bad_out, capsys):
 
 
 def test_evaluate_py_dispatch(tmp_path, capsys):
-    import evaluate
+    import evaluation.cli as evaluate
 
     assert evaluate.main(["--scoreboard", "--rig-episodes", "0", "--out", str(tmp_path / "o")]) == 2
     assert one_line(capsys.readouterr().err).startswith("evaluate.py --scoreboard: error: --rig-episodes = 0")

@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 
 from baselines import SoftSpeedPolicy, ZTorquePolicy
-from baselines.rollout import run_episodes
 from baselines.sweep import GainRange, SweepConfig, csv_columns, main, read_csv
+from drill_env.rollout import run_episodes
 
 ROOT = Path(__file__).resolve().parents[1]
 

@@ -1,4 +1,4 @@
-"""Time to beat the best classical baseline (agents/time_to_beat.py, benchmarks/bench_train.py --time-to-beat):
+"""Time to beat the best classical baseline (evaluation/time_to_beat.py, benchmarks/bench_train.py --time-to-beat):
 the records it reads are the runs' own, and the first record below every target is found."""
 
 import csv
@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from agents.time_to_beat import Progress, best_ratio, first_beat, read_progress
+from evaluation.time_to_beat import Progress, best_ratio, first_beat, read_progress
 from tests.test_cmaes import tiny_run
 
 TARGETS = {100.0: 0.05, 120.0: 0.06}

@@ -56,7 +56,7 @@ def tiny_args(algo: str, run_dir: Path, timesteps: int = 200, extra_env=()) -> l
 
 @pytest.mark.parametrize("algo", ["sac", "ppo"])
 def test_smoke_train_save_reload_evaluate(algo, tmp_path):
-    import evaluate
+    import evaluation.cli as evaluate
 
     run = tmp_path / algo
     assert train.main(tiny_args(algo, run)) == 0

@@ -438,7 +438,7 @@ def test_rl_zoo3_trains_drillstring(conf, tmp_path):
     # and VecNormalize statistics from <env id>/config.yml, args.yml and vecnormalize.pkl
     import csv
 
-    import evaluate
+    import evaluation.cli as evaluate
     from agents.loading import load_agent
 
     agent = load_agent(zoo_run)
@@ -500,7 +500,7 @@ def test_vector_episodes_equal_single_env_episodes():
     import gymnasium as gym
 
     import drill_env  # noqa: F401
-    from agents.episodes import episode_metrics, run_episode, run_episodes_vec
+    from drill_env.rollout import episode_metrics, run_episode, run_episodes_vec
 
     class Policy:  # deterministic, row-wise: the same actions on one obs row or a batch of them
         def predict(self, obs, state=None, episode_start=None, deterministic=True):

@@ -56,7 +56,7 @@ def test_tuned_optimum_is_the_sweeps_optimum_within_one_grid_cell():
 def test_pi_tuned_never_worse_than_the_paper_gains_at_the_paper_wobs(tmp_path):
     """41 x 41 grid, eq. (6) law, through the env as evaluate.py scores them."""
     from baselines import PIPolicy
-    from baselines.rollout import run_episodes
+    from drill_env.rollout import run_episodes
 
     for wob in (100.0, 120.0, 140.0, 160.0):
         r = tune(wob, cache_path=tmp_path)

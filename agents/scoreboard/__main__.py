@@ -1,5 +1,5 @@
 import sys
 
-from agents.scoreboard.cli import main
+from evaluation.scoreboard import main
 
-sys.exit(main())
+sys.exit(main(prog="python -m agents.scoreboard"))

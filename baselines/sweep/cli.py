@@ -15,10 +15,10 @@ from drill_env.cli import (
     EXIT_INTERRUPTED,
     CLIError,
     OneLineErrorParser,
-    check_output_dir,
     law_choices,
     print_error,
 )
+from drill_env.files import check_output_dir
 from drill_env.params import LIMITS
 
 from .execute import BACKENDS, run_sweep

@@ -28,7 +28,8 @@ from pathlib import Path
 
 import numpy as np
 
-from drill_env.cli import CLIError, atomic_outputs, json_safe, remove_stale_temps
+from drill_env.cli import CLIError
+from drill_env.files import atomic_outputs, json_safe, remove_stale_temps
 from drill_env.metrics import METRIC_NAMES
 
 from .grid import SweepConfig

@@ -1,7 +1,6 @@
 """The one function both backends run on a chunk of grid points: a batched kernel call, failures isolated.
 
-Point status: 0 ok; 1 the kernel reported a non-finite state; 2 the kernel finished but a metric is not
-finite; 3 the simulation raised an exception. Failed points have NaN metrics and a ``reason``.
+Point status: :mod:`baselines.sweep.status`. Failed points have NaN metrics and a ``reason``.
 """
 
 from __future__ import annotations
@@ -14,13 +13,10 @@ from drill_env.metrics import METRIC_NAMES
 from drill_env.params import Controller, Scenario
 
 from .grid import SAMPLE_DT
+from .policy_points import evaluate_policy_points
+from .status import STATUS_BAD_J, STATUS_ERROR, STATUS_NONFINITE, STATUS_OK
 
-STATUS_OK, STATUS_NONFINITE, STATUS_BAD_J, STATUS_ERROR = 0, 1, 2, 3
-#: Memory budget for the samples that simulate_metrics records per kernel call, bytes.
-RECORD_BUDGET_BYTES = 256e6
-
-__all__ = ["evaluate_points", "STATUS_OK", "STATUS_NONFINITE", "STATUS_BAD_J", "STATUS_ERROR",
-           "RECORD_BUDGET_BYTES"]
+__all__ = ["evaluate_points", "STATUS_OK", "STATUS_NONFINITE", "STATUS_BAD_J", "STATUS_ERROR"]
 
 
 def _simulate(wob, kp, ki, kw, *, rpm, t_end, initial_rpm, dt, string, law) -> dict[str, np.ndarray]:
@@ -29,22 +25,13 @@ def _simulate(wob, kp, ki, kw, *, rpm, t_end, initial_rpm, dt, string, law) -> d
     scenarios = [Scenario(wob_kn=float(w), rpm=rpm, initial_rpm=initial_rpm, t_end=t_end) for w in wob]
     controllers = [Controller(kp=float(a), ki=float(b), kw_kns=float(c))
                    for a, b, c in zip(kp, ki, kw, strict=True)]
-    kwargs = {"string": string, "law": law, "t_end": t_end, "sample_dt": SAMPLE_DT,
-              "chunk": _kernel_batch(t_end, len(wob))}
+    # systems per kernel call: simulate_metrics' chunk, within its memory budget for the recorded samples
+    kwargs = {"string": string, "law": law, "t_end": t_end, "sample_dt": SAMPLE_DT}
     if dt is not None:
         kwargs["dt"] = dt
     with warnings.catch_warnings(), np.errstate(all="ignore"):
         warnings.simplefilter("ignore", RuntimeWarning)
         return simulate_metrics(scenarios, controllers, **kwargs)
-
-
-def _kernel_batch(t_end: float, n: int) -> int:
-    """Systems per kernel call: as many as asked, at most METRICS_CHUNK, fewer for long horizons."""
-    from drill_env import kernel
-    from drill_env.simulate import METRICS_CHUNK
-
-    per_system = (round(t_end / SAMPLE_DT) + 1) * kernel.N_OUT * 8
-    return max(1, min(n, METRICS_CHUNK, int(RECORD_BUDGET_BYTES // per_system)))
 
 
 def evaluate_points(wob_kn, kp, ki, kw, *, baseline: str = "pi", **sim) -> dict:
@@ -60,8 +47,6 @@ def evaluate_points(wob_kn, kp, ki, kw, *, baseline: str = "pi", **sim) -> dict:
     """
     if baseline != "pi":
         from drill_env.params import BitRockLaw
-
-        from .policy_points import evaluate_policy_points
 
         law = sim.get("law") or BitRockLaw()
         src = ["eq6" if law.uses_fit(float(w), False) else "table2" for w in np.atleast_1d(wob_kn)]

@@ -3,7 +3,7 @@
 The industrial controllers are policies on the surface observation, not kernel PI gains: a chunk of grid
 points is one ``gymnasium.make_vec("DrillString-v0", num_envs=n)`` per WOB in the chunk (every sub-env
 shares the env kwargs), stepped with ONE batched ``predict`` per tick whose parameters are arrays of shape
-(n,) -- row i holds grid point i's two parameters. The metrics are :func:`baselines.rollout.run_episodes`'s
+(n,) -- row i holds grid point i's two parameters. The metrics are :func:`drill_env.rollout.run_episodes`'s
 (J over the whole episode, as ``evaluate.py``), so a sweep point equals an ``evaluate``-style episode of
 that policy.
 
@@ -18,7 +18,7 @@ import numpy as np
 from drill_env.metrics import METRIC_NAMES
 
 from .grid import AXES
-from .points import STATUS_ERROR, STATUS_NONFINITE, STATUS_OK
+from .status import STATUS_ERROR, STATUS_NONFINITE, STATUS_OK
 
 __all__ = ["evaluate_policy_points"]
 
@@ -38,7 +38,7 @@ def evaluate_policy_points(baseline: str, wob_kn, x, y, *, rpm: float, t_end: fl
     Returns every ``METRIC_NAMES`` array, ``status`` (int8: 0 ok, 1 non-finite state, 3 an exception) and
     ``reason``, as :func:`baselines.sweep.points.evaluate_points` does.
     """
-    from baselines.rollout import run_episodes
+    from drill_env.rollout import run_episodes
 
     wob_kn, x, y = (np.asarray(a, dtype=float) for a in (wob_kn, x, y))
     n = wob_kn.size

@@ -13,7 +13,9 @@ from typing import Any
 
 import numpy as np
 
-from drill_env.cli import CLIError, check_output_file
+from drill_env.cli import CLIError
+from drill_env.files import check_output_file
+from drill_env.rollout import run_episode
 
 #: File types ``--render`` writes.
 ANIMATION_SUFFIXES = ("gif", "mp4")
@@ -77,14 +79,8 @@ def record_frames(env, policy, seed: int, deterministic: bool = True, max_frames
     dt = float(getattr(cfg, "control_dt", u.control_dt))
     n_ticks = max(1, round(t_end / dt))
     every = max(1, -(-n_ticks // max_frames))
-    obs, info = env.reset(seed=seed)
-    hist: dict[str, list[float]] = {
-        "t": [info["t"]],
-        "torque": [info["torque_table"] / 1e3],
-        "wob": [info["wob"] / 1e3],
-    }
     torque_max = float(getattr(cfg, "torque_max_knm", 40.0))
-    wob_top = float(u.wob_ref) / 1e3 * (1.0 + float(getattr(cfg, "wob_offset_frac", 0.5))) * 1.2
+    hist: dict[str, list[float]] = {"t": [], "torque": [], "wob": []}
     frames: list[np.ndarray] = []
     panel: _TorqueWOBPanel | None = None
 
@@ -92,6 +88,7 @@ def record_frames(env, policy, seed: int, deterministic: bool = True, max_frames
         nonlocal panel
         top = np.asarray(env.render())
         if panel is None:
+            wob_top = float(u.wob_ref) / 1e3 * (1.0 + float(getattr(cfg, "wob_offset_frac", 0.5))) * 1.2
             panel = _TorqueWOBPanel(top.shape[1], t_end, torque_max, max(wob_top, 1.0))
         bottom = panel.draw(hist["t"], hist["torque"], hist["wob"])
         if bottom.shape[1] != top.shape[1]:  # rounding of the panel's size in pixels
@@ -99,28 +96,21 @@ def record_frames(env, policy, seed: int, deterministic: bool = True, max_frames
             top, bottom = top[:, :w], bottom[:, :w]
         frames.append(np.vstack([top, bottom]))
 
-    snap()
-    state, start, k = None, np.ones(1, dtype=bool), 0
-    while True:
-        action, state = policy.predict(obs, state=state, episode_start=start, deterministic=deterministic)
-        start = np.zeros(1, dtype=bool)
-        obs, _, terminated, truncated, info = env.step(action)
-        k += 1
+    def on_step(k: int, info: dict, done: bool) -> None:
         hist["t"].append(info["t"])
         hist["torque"].append(info["torque_table"] / 1e3)
         hist["wob"].append(info["wob"] / 1e3)
-        done = terminated or truncated
         if k % every == 0 or done:
             snap()
-        if done:
-            break
+
+    run_episode(env, policy, seed=seed, deterministic=deterministic, on_step=on_step)
     return frames
 
 
 def write_animation(frames: list[np.ndarray], path: Path, fps: float = 10.0) -> Path:
     """Write ``frames`` (H, W, 3 uint8) as a GIF (Pillow) or an MP4 (matplotlib's FFMpegWriter) at ``path``,
     under a temporary name first (an interrupted write leaves no partial file). Returns ``path``."""
-    from drill_env.cli import atomic_output
+    from drill_env.files import atomic_output
 
     if not frames:
         raise ValueError("no frames to write")
@@ -158,7 +148,7 @@ def _write_mp4(frames: list[np.ndarray], path: Path, fps: float) -> None:
 
 def render_policies(specs, plan, paths: list[Path], log=print) -> list[Path]:
     """One animation per policy spec: episode 0 (reset seed ``plan.seed``) of the plan's first case."""
-    from agents.evaluation import open_case
+    from evaluation.plan import open_case
 
     wob, rpm = plan.cases()[0]
     written = []

@@ -10,7 +10,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.evaluation import DRAWN_COLUMNS, EvalPlan, PolicySpec
+from evaluation.plan import DRAWN_COLUMNS, EvalPlan, PolicySpec
 
 TABLE_COLUMNS = (  # (metric, header, format)
     ("J", "J (%)", "{:.2f}"),

@@ -1,4 +1,4 @@
-"""``python -m agents.scoreboard`` (also ``python evaluate.py --scoreboard``): the command line."""
+"""``python -m evaluation.scoreboard`` (also ``python evaluate.py --scoreboard``): the command line."""
 
 from __future__ import annotations
 
@@ -11,16 +11,10 @@ import time
 from pathlib import Path
 from typing import Any
 
-from agents.evaluation import BASELINES, PolicySpec, check_plan, resolve_policies
 from drill_env import ENV_ID, RIG_ENV_ID
-from drill_env.cli import (
-    CLIError,
-    OneLineErrorParser,
-    atomic_outputs,
-    check_output_dir,
-    guarded_main,
-    json_safe,
-)
+from drill_env.cli import CLIError, OneLineErrorParser, guarded_main
+from drill_env.files import atomic_outputs, check_output_dir, json_safe
+from evaluation.plan import BASELINES, PolicySpec, check_plan, resolve_policies
 
 from . import board as B
 from . import render as R
@@ -39,7 +33,7 @@ from .runs import (
 )
 from .stats import DEFAULT_REPS
 
-PROG = "python -m agents.scoreboard"
+PROG = "python -m evaluation.scoreboard"
 DEFAULT_OUT = "results/scoreboard"
 DEFAULT_SEED_RUNS = "runs/scoreboard"
 DEFAULT_RIG_EPISODES = 100
@@ -258,6 +252,6 @@ def write_outputs(out: Path, board, plots: bool, curves_a, curves_n, csv_section
 def main(argv: list[str] | None = None, prog: str = PROG) -> int:
     args = build_parser(prog).parse_args(argv)
     given = sys.argv[1:] if argv is None else list(argv)
-    args.command = shlex.join([*shlex.split(f"python {prog}" if prog != PROG else "python -m agents.scoreboard"),
+    args.command = shlex.join([*shlex.split(f"python {prog}" if prog != PROG else "python -m evaluation.scoreboard"),
                                *given])
     return guarded_main(prog, run, args, interrupted="interrupted; nothing written")

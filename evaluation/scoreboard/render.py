@@ -10,9 +10,9 @@ from typing import Any
 
 import numpy as np
 
-from agents.evaluation import DRAWN_COLUMNS
-from agents.report import BASELINE_KINDS, law_name, md_link
 from drill_env.metrics import METRIC_NAMES
+from evaluation.plan import DRAWN_COLUMNS
+from evaluation.report import BASELINE_KINDS, law_name, md_link
 
 #: Columns of the (a) table after policy and WOB: (key, header, format); J-like keys are fractions.
 AGENT_COLUMNS = (
@@ -64,8 +64,8 @@ def agent_table(board: dict[str, Any], agents_only: bool = False) -> str:
     """The (a) table (DrillString-v0, each paper WOB) as Markdown: J, its ratio to the best classical baseline
     at that WOB (in bold), ROP ratio and plausibility, one row per policy and WOB; warm-started agents and
     agents trained on the rig are labelled. ``agents_only``: the agents and the best baseline of each WOB
-    (the README's table). ``board`` is what :func:`agents.scoreboard.build_board` returns or
-    ``scoreboard.json`` holds (:func:`agents.scoreboard.load_board`)."""
+    (the README's table). ``board`` is what :func:`evaluation.scoreboard.build_board` returns or
+    ``scoreboard.json`` holds (:func:`evaluation.scoreboard.load_board`)."""
     cells_of = _cells(board, "label_v0")
     head = ["policy", "WOB (kN)"] + [h for _, h, _ in AGENT_COLUMNS]
     lines = ["| " + " | ".join(head) + " |", "|---|---:|" + "---:|" * len(AGENT_COLUMNS)]

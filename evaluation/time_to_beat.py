@@ -9,7 +9,7 @@
   training scenario (``J_best_<W>kN_100rpm``) and the evaluation wall time so far (``wall_s``).
 
 The baseline targets are computed, not typed: :func:`best_baseline_j` evaluates every classical baseline
-(paper, tuned, industrial) through :mod:`agents.evaluation` on the same scenarios and takes the lowest J per
+(paper, tuned, industrial) through :mod:`evaluation.plan` on the same scenarios and takes the lowest J per
 WOB.
 """
 
@@ -30,7 +30,8 @@ CLASSICAL = tuple(BASELINES)
 def best_baseline_j(wobs=PAPER_WOBS, rpm: float = 100.0, t_end: float = 100.0,
                     names=CLASSICAL, log=lambda *a, **k: None) -> dict[float, tuple[str, float]]:
     """{WOB kN: (baseline name, J)} of the best classical baseline on DrillString-v0 (default law, seed 0)."""
-    from agents.evaluation import EvalPlan, evaluate, resolve_policies
+    from evaluation.plan import EvalPlan, resolve_policies
+    from evaluation.run import evaluate
 
     specs = resolve_policies(list(names), "cpu")
     rows, _ = evaluate(specs, EvalPlan(wobs=list(wobs), rpms=[rpm], t_end=t_end), log=log)

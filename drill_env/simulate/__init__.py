@@ -14,17 +14,16 @@ CLI::
 from __future__ import annotations
 
 import math
-import sys
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from . import kernel
-from .fe import FEModel, assemble
-from .metrics import METRIC_NAMES, compute
-from .params import RAD_S_TO_RPM, Actuators, BitRockLaw, Controller, DrillString, Scenario
+from .. import kernel
+from ..fe import FEModel, assemble
+from ..metrics import METRIC_NAMES, compute
+from ..params import RAD_S_TO_RPM, Actuators, BitRockLaw, Controller, DrillString, Scenario
 
 #: Default fixed step of the fast kernel, s, and the default sampling interval of trajectories, s.
 DEFAULT_DT = 0.01
@@ -279,7 +278,7 @@ def _horizon(prob: Problem, t_end: float | None) -> float:
 
 
 def _run_reference(prob: Problem, t_end: float, sample_dt: float, rtol: float) -> Trajectories:
-    from .reference import FrictionSpec, ReferenceModel, held_inputs, integrate
+    from ..reference import FrictionSpec, ReferenceModel, held_inputs, integrate
 
     n = prob.model.n_dof
     n_rec = round(t_end / sample_dt)
@@ -305,9 +304,3 @@ def _run_reference(prob: Problem, t_end: float, sample_dt: float, rtol: float) -
 def warm_up() -> None:
     """Compile (or load from cache) the kernel so that timings exclude compilation."""
     simulate(Scenario(t_end=0.02), Controller(), t_end=0.02)
-
-
-if __name__ == "__main__":  # python -m drill_env.simulate: the CLI lives in drill_env.simulate_cli
-    from drill_env.simulate_cli import main
-
-    sys.exit(main())

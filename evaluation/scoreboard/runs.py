@@ -1,32 +1,25 @@
-"""The scoreboard's episodes, through :mod:`agents.evaluation` (the same plans, policies, rows and metrics as
+"""The scoreboard's episodes, through :mod:`evaluation.run` (the same plans, policies, rows and metrics as
 ``evaluate.py``): the paper's four WOBs on DrillString-v0, the rig's nominal scenario at each of them, and
 the rig's randomized episodes around each one. The randomized episodes run side by side on the env's native
-vector env (:func:`agents.episodes.run_episodes_vec`, one batched ``predict`` per tick), each sub-env reset
-with the seed the single env would get, ~5x faster than one ``gym.make`` at a time: the same episodes, bitwise
-for the baselines and the direct-search policies; an SB3 agent's J differs by ~1e-8 (torch computes a batch
-of rows in float32 a little differently from one row).
+vector env (``evaluate(..., batched=True)``, as ``evaluate.py`` runs every case), ~5x faster than one
+``gym.make`` at a time; the v0 and nominal rig cases run one episode at a time on a single env.
 """
 
 from __future__ import annotations
 
 import sys
-import time
 from typing import Any
 
-import numpy as np
-
-from agents.episodes import episode_metrics, run_episodes_vec
-from agents.evaluation import CASE_KEYS, EvalPlan, PolicySpec, drawn_scenario, evaluate
 from drill_env import ENV_ID, RIG_ENV_ID
 from drill_env.paper import TABLE3_WOBS_KN
+from evaluation.plan import CASE_KEYS, EvalPlan, PolicySpec
+from evaluation.run import evaluate
 
 #: The paper's WOB_ref values (kN), its omega_ref (rpm), horizon (s) and the one bit-rock law of every run.
 WOBS = TABLE3_WOBS_KN
 RPM = 100.0
 T_END = 100.0
 LAW = "eq6"
-#: Sub-envs per native vector env call of the randomized episodes (memory of the recorded trajectories).
-MAX_BATCH = 64
 
 
 def rig_randomize() -> dict[str, Any]:
@@ -99,57 +92,11 @@ def snapshot_notes(specs: list[PolicySpec]) -> dict[str, dict[float, str]]:
 
 
 def run_section(specs: list[PolicySpec], plan: EvalPlan, progress, batched: bool = False):
-    """Every policy on every case of ``plan``: (rows as :func:`agents.evaluation.evaluate` makes them, the
+    """Every policy on every case of ``plan``: (rows as :func:`evaluation.run.evaluate` makes them, the
     trajectories of episode 0 by (policy, wob, rpm), the baselines' design lines). The caller has checked
-    the plan (:func:`agents.evaluation.check_plan`)."""
+    the plan (:func:`evaluation.plan.check_plan`)."""
     if not specs:
         return [], {}, {}
     snapshot_notes(specs)
-    if batched:
-        rows, curves = evaluate_batched(specs, plan, log=progress)
-    else:
-        rows, curves = evaluate(specs, plan, log=progress)
+    rows, curves = evaluate(specs, plan, log=progress, batched=batched)
     return rows, curves, snapshot_notes(specs)
-
-
-def evaluate_batched(specs: list[PolicySpec], plan: EvalPlan, log=print, max_batch: int = MAX_BATCH):
-    """:func:`agents.evaluation.evaluate` on the native vector env: the same rows (policy, case, episode,
-    metrics, control tick, seed, drawn scenario), ``max_batch`` episodes at a time. The drawn scenario of
-    each seed is read from a single env reset with it (a reset draws the episode; no step is run)."""
-    import gymnasium as gym
-
-    from agents.envs import make_env
-
-    rows: list[dict[str, Any]] = []
-    curves: dict = {}
-    seeds = plan.seeds
-    n_batches = -(-len(seeds) // max_batch)
-    n_envs = -(-len(seeds) // n_batches)  # equal batches: no padded sub-envs stepping for nothing
-    for spec in specs:
-        for wob, rpm in plan.cases():
-            t0 = time.perf_counter()
-            kw = plan.env_kwargs(spec, wob, rpm)
-            venv = gym.make_vec(plan.env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **kw)
-            try:
-                policy = spec.agent if spec.kind == "agent" else spec.controller(wob, venv)
-                trajs = run_episodes_vec(venv, policy, seeds, deterministic=plan.deterministic)
-                dt = float(venv.unwrapped.config.control_dt)
-            finally:
-                venv.close()
-            env = make_env(kw, plan.env_id)
-            try:
-                drawn = []
-                for s in seeds:
-                    env.reset(seed=s)
-                    drawn.append(drawn_scenario(env.unwrapped))
-            finally:
-                env.close()
-            for e, (traj, d) in enumerate(zip(trajs, drawn, strict=True)):
-                m = episode_metrics(traj, traj["omega_ref"], traj["wob_ref"])
-                rows.append({"policy": spec.name, "wob_kn": wob, "rpm": rpm, "episode": e, **m, "control_dt": dt,
-                             "seed": seeds[e], "terminated": bool(traj["terminated"]), **d})
-            curves[(spec.name, wob, rpm)] = trajs[0]
-            js = [r["J"] for r in rows[-len(trajs):]]
-            log(f"[eval] {spec.name:>12} WOB {wob:g} kN, {rpm:g} rpm: J = {100 * np.mean(js):.2f} % "
-                f"({len(trajs)} ep, {time.perf_counter() - t0:.1f} s)")
-    return rows, curves

@@ -8,7 +8,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.evaluation import summarize
+from evaluation.run import summarize
 
 from .stats import interval, mean_std
 

@@ -1,19 +1,16 @@
-"""Policies side by side on the same scenarios: which policies (the paper's baselines or saved agents), the
-plan of scenarios and seeds every one of them meets, the episodes, and their metrics per case.
+"""Policies side by side on the same scenarios: which policies (the paper's baselines or saved agents) and the
+plan of scenarios and seeds every one of them meets, checked before any episode runs.
 
-``evaluate.py`` is the command line on top of this; :mod:`agents.report` writes what it returns.
+:mod:`evaluation.run` runs a plan, :mod:`evaluation.report` writes what it returns, ``evaluate.py``
+(:mod:`evaluation.cli`) is the command line on top.
 """
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass, field
 from typing import Any
 
-import numpy as np
-
 from agents.envs import make_env
-from agents.episodes import episode_metrics, run_episode
 from agents.loading import LoadedAgent, check_spaces, load_agent
 from baselines.registry import BASELINES as _BASELINE_FACTORIES
 from baselines.registry import describe as describe_baseline
@@ -153,7 +150,7 @@ def open_case(spec: PolicySpec, env_kwargs: dict[str, Any], env_id: str = ENV_ID
 def interface_changes(spec: PolicySpec, extra: dict[str, Any]) -> dict[str, tuple[Any, Any]]:
     """``{kwarg: (trained value, requested value)}`` for each interface kwarg (:data:`INTERFACE_KWARGS`)
     that ``extra`` sets to something else than the agent was trained with (env defaults included)."""
-    from drill_env.env import EnvConfig
+    from drill_env.env_config import EnvConfig
 
     if spec.kind != "agent":
         return {}
@@ -213,91 +210,3 @@ def check_plan(specs: list[PolicySpec], plan: EvalPlan) -> list[str]:
         if spec.kind == "agent":
             warnings += _bare_departures(spec, plan)
     return warnings
-
-
-def rollout(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int], deterministic: bool = True,
-            env_id: str = ENV_ID):
-    """Episodes of one policy on one case: (trajectories, control_dt). Each trajectory also holds the
-    episode's ``omega_ref``, ``wob_ref`` and ``drawn`` scenario."""
-    env, policy = open_case(spec, env_kwargs, env_id)
-    try:
-        u = env.unwrapped
-        trajs = []
-        for s in seeds:
-            traj = run_episode(env, policy, seed=s, deterministic=deterministic)
-            traj["drawn"] = drawn_scenario(u)
-            traj["omega_ref"], traj["wob_ref"] = float(u.omega_ref), float(u.wob_ref)
-            trajs.append(traj)
-        dt = float(getattr(u, "control_dt", env_kwargs.get("control_dt", float("nan"))))
-        return trajs, dt
-    finally:
-        env.close()
-
-
-def drawn_scenario(u) -> dict[str, float]:
-    """The episode's actual scenario (after any randomization): WOB_ref, omega_ref, friction scales."""
-    sc = getattr(u, "scenario", None)
-    fr = getattr(u, "friction", None)
-    return {
-        "drawn_wob_kn": float(sc.wob_kn) if sc is not None else float("nan"),
-        "drawn_rpm": float(sc.rpm) if sc is not None else float("nan"),
-        "drawn_initial_rpm": float(sc.initial_rpm) if sc is not None else float("nan"),
-        "scale_a1": float(getattr(fr, "scale_a1", float("nan"))),
-        "scale_a2": float(getattr(fr, "scale_a2", float("nan"))),
-        "scale_beta": float(getattr(fr, "scale_beta", float("nan"))),
-    }
-
-
-def evaluate(specs: list[PolicySpec], plan: EvalPlan, log=print, rows: list | None = None, curves: dict | None = None):
-    """Run every policy on every case; (one row per policy, case and episode, the trajectories of episode 0
-    keyed by (policy, wob, rpm)). Given ``rows`` and ``curves``, fills those, so that a caller interrupted
-    mid-way (KeyboardInterrupt) keeps every case that finished: the rows of a case are added when all its
-    episodes are done."""
-    rows = [] if rows is None else rows
-    curves = {} if curves is None else curves
-    seeds = plan.seeds
-    for spec in specs:
-        for wob, rpm in plan.cases():
-            t0 = time.perf_counter()
-            trajs, dt = rollout(spec, plan.env_kwargs(spec, wob, rpm), seeds, plan.deterministic, plan.env_id)
-            case_rows = []
-            for e, traj in enumerate(trajs):
-                m = episode_metrics(traj, traj["omega_ref"], traj["wob_ref"])
-                case_rows.append(
-                    {
-                        "policy": spec.name,
-                        "wob_kn": wob,
-                        "rpm": rpm,
-                        "episode": e,
-                        **m,
-                        "control_dt": dt,
-                        "seed": seeds[e],
-                        "terminated": bool(traj["terminated"]),
-                        **traj["drawn"],
-                    }
-                )
-            rows.extend(case_rows)
-            curves[(spec.name, wob, rpm)] = trajs[0]
-            js = [r["J"] for r in rows[-len(trajs) :]]
-            log(
-                f"[eval] {spec.name:>12} WOB {wob:g} kN, {rpm:g} rpm: J = {100 * np.mean(js):.2f} % "
-                f"({len(trajs)} ep, {time.perf_counter() - t0:.1f} s)"
-            )
-    return rows, curves
-
-
-def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Means over episodes per (policy, wob, rpm), in first-seen order."""
-    from drill_env.metrics import METRIC_NAMES
-
-    groups: dict[tuple, list[dict]] = {}
-    for r in rows:
-        groups.setdefault((r["policy"], r["wob_kn"], r["rpm"]), []).append(r)
-    out = []
-    for (pol, wob, rpm), rs in groups.items():
-        s = {"policy": pol, "wob_kn": wob, "rpm": rpm, "episodes": len(rs), "control_dt": rs[0]["control_dt"]}
-        for k in METRIC_NAMES:
-            s[k] = float(np.mean([r[k] for r in rs]))
-        s["J_std"] = float(np.std([r["J"] for r in rs]))
-        out.append(s)
-    return out
