@@ -84,7 +84,7 @@ from agents.rundir import (
 )
 from drill_env import ENV_ID
 from drill_env.cli import EXIT_FAILED, EXIT_INTERRUPTED, CLIError, OneLineErrorParser, guarded_main, print_error
-from drill_env.files import check_output_dir
+from drill_env.files import check_output_dir, display_path
 
 PROG = "train.py"
 #: Scenario kwargs that the env's ``randomize`` may draw; an explicit ``--env-kwargs`` value of one wins
@@ -200,7 +200,7 @@ def resolve_config(args) -> dict[str, Any]:
         "algo": args.algo,
         "env_id": args.env,
         "seed": check_seed(args.seed),
-        "hyperparams_file": _display_path(hp_path),
+        "hyperparams_file": display_path(hp_path),
         **cfg,
     }
 
@@ -246,14 +246,6 @@ def merge_env_kwargs(yaml_kwargs: dict[str, Any], cli_kwargs: dict[str, Any]) ->
             else:
                 out.pop("randomize", None)
     return out
-
-
-def _display_path(p: Path) -> str:
-    """``p`` relative to the working directory when it is inside it (configs stay machine-independent)."""
-    try:
-        return str(p.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(p)
 
 
 # --------------------------------------------------------------------------------------------------

@@ -66,7 +66,14 @@ from typing import Any
 import numpy as np
 import yaml
 
-from agents.config import add_kv_option, parse_kv, read_config, read_yaml_section, write_config
+from agents.config import (
+    add_kv_option,
+    default_hyperparams_path,
+    parse_kv,
+    read_config,
+    read_yaml_section,
+    write_config,
+)
 from agents.direct_policy import (
     INITS,
     RUN_POLICY_FILE,
@@ -81,7 +88,7 @@ from agents.direct_policy import (
 from agents.rundir import RunPaths, append_csv_row, command_line, write_timing
 from drill_env import ENV_ID
 from drill_env.cli import EXIT_INTERRUPTED, CLIError, OneLineErrorParser, StopFlag, guarded_main
-from drill_env.files import atomic_output
+from drill_env.files import atomic_output, display_path
 
 ALGO = "cmaes"
 PROG = "train.py"
@@ -117,10 +124,6 @@ class Interrupted(Exception):
 
 # --------------------------------------------------------------------------------------------------
 # config
-
-
-def default_hyperparams_path() -> Path:
-    return Path(__file__).resolve().parent / "hyperparams" / f"{ALGO}.yml"
 
 
 def load_section(path: Path, env_id: str) -> dict[str, Any]:
@@ -182,7 +185,7 @@ def validate(cfg: dict[str, Any]) -> None:
 
 def resolve_config(args) -> dict[str, Any]:
     """The full config of a new run: the defaults, the YAML section, then the command-line overrides."""
-    hp_path = Path(args.hyperparams) if args.hyperparams else default_hyperparams_path()
+    hp_path = Path(args.hyperparams) if args.hyperparams else default_hyperparams_path(ALGO)
     section = load_section(hp_path, args.env)
     over = parse_kv(args.params, "--params")
     check_keys(over, "--params")
@@ -203,15 +206,8 @@ def resolve_config(args) -> dict[str, Any]:
     cfg["penalties"] = {k: float((cfg["penalties"] or {}).get(k, 0.0)) for k in PENALTY_KEYS} | {
         k: v for k, v in (cfg["penalties"] or {}).items() if k not in PENALTY_KEYS}
     validate(cfg)
-    return {"algo": ALGO, "env_id": args.env, "seed": args.seed, "hyperparams_file": _display_path(hp_path),
+    return {"algo": ALGO, "env_id": args.env, "seed": args.seed, "hyperparams_file": display_path(hp_path),
             "warm_started": cfg["init"] != "zero", **cfg}
-
-
-def _display_path(p: Path) -> str:
-    try:
-        return str(p.resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(p)
 
 
 def env_config(env_id: str, env_kwargs: dict[str, Any]):
@@ -746,7 +742,7 @@ class Trainer:
             rows = list(csv.DictReader(fh))
         keep = [r for r in rows if int(r["generation"]) <= self.state.generation]
         if len(keep) != len(rows):
-            with open(path, "w", newline="") as fh:
+            with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
                 if keep:
                     wr = csv.DictWriter(fh, fieldnames=list(keep[0]))
                     wr.writeheader()
@@ -954,10 +950,8 @@ def train(args, log=print) -> int:
     trainer = Trainer(run, cfg, state, args.backend, args.ray_address, args.ray_cpus, log=log)
     run.root.mkdir(parents=True, exist_ok=True)
     run.checkpoints.mkdir(exist_ok=True)
-    if state is None:
-        write_config(run.config, cfg)
-    else:
-        write_config(run.config, cfg)  # --generations / --checkpoint-every may have changed
+    write_config(run.config, cfg)  # on a resume too: --generations / --checkpoint-every may have changed
+    if state is not None:
         log(f"[cmaes] resuming {run.root} from generation {state.generation}")
     with open(run.command, "a") as fh:
         fh.write(args.command + "\n")

@@ -9,8 +9,6 @@
 * :mod:`baselines.impedance` -- Z, omega_s and the top's impedance and reflection, from the string;
 * :mod:`baselines.reflection` -- the wave-packet reflection check on the linear string;
 * :mod:`baselines.registry` -- every baseline by short name (:func:`make_baseline`);
-* :mod:`baselines.rollout` -- episodes through the native vector env, batched predict, metrics;
-* :mod:`baselines.table` -- the one-law comparison table (``python -m baselines.table``);
 * :mod:`baselines.sweep` -- gain sweeps and stability maps (``python -m baselines.sweep``).
 """
 

@@ -11,6 +11,7 @@ which prints exactly one line ``<prog>: error: <message>`` on stderr and exits w
 from __future__ import annotations
 
 import argparse
+import contextlib
 import sys
 
 #: Exit status of a CLI given bad input (argparse's convention).
@@ -127,6 +128,27 @@ class StopFlag:
         return self.requested
 
 
+@contextlib.contextmanager
+def sigterm_as_interrupt():
+    """Within the block SIGTERM (``kill``, a batch scheduler's stop) raises KeyboardInterrupt like Ctrl-C, so
+    that a tool keeps what finished (outside the main thread, where no handler can be set: nothing)."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def handler(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
 def guarded_main(prog: str, fn, *args, interrupted: str = "interrupted; nothing saved") -> int:
     """``fn(*args)`` as a CLI's main: a CLIError is one error line (exit 2), a KeyboardInterrupt one line
     (exit 130); anything else propagates."""
@@ -149,5 +171,5 @@ def law_choices() -> dict:
 
 __all__ = [
     "CLIError", "HelpFormatter", "OneLineErrorParser", "error_line", "print_error", "EXIT_BAD_INPUT",
-    "EXIT_INTERRUPTED", "EXIT_FAILED", "limited", "StopFlag", "guarded_main", "law_choices",
+    "EXIT_INTERRUPTED", "EXIT_FAILED", "limited", "StopFlag", "sigterm_as_interrupt", "guarded_main", "law_choices",
 ]

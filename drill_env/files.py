@@ -191,5 +191,13 @@ def json_safe(obj):
     return obj
 
 
-__all__ = ["check_output_dir", "check_output_file", "check_image_path", "image_suffixes", "atomic_outputs",
-           "atomic_output", "atomic_write_text", "remove_stale_temps", "json_safe"]
+def display_path(p: Path) -> str:
+    """``p`` relative to the working directory when it is inside it (configs stay machine-independent)."""
+    try:
+        return str(Path(p).resolve().relative_to(Path.cwd().resolve()))
+    except ValueError:
+        return str(p)
+
+
+__all__ = ["display_path", "check_output_dir", "check_output_file", "check_image_path", "image_suffixes",
+           "atomic_outputs", "atomic_output", "atomic_write_text", "remove_stale_temps", "json_safe"]

@@ -42,14 +42,13 @@ from __future__ import annotations
 
 import argparse
 import math
-import signal
 import sys
 from pathlib import Path
 from typing import Any
 
 from agents.config import add_kv_option, check_seed, parse_kv
 from agents.rundir import command_line
-from drill_env.cli import EXIT_INTERRUPTED, CLIError, OneLineErrorParser, guarded_main
+from drill_env.cli import EXIT_INTERRUPTED, CLIError, OneLineErrorParser, guarded_main, sigterm_as_interrupt
 from drill_env.files import atomic_outputs, check_output_dir, check_output_file
 from evaluation.animation import animation_paths, check_animation_path, render_policies
 from evaluation.plan import CASE_KEYS, ENV_IDS, EvalPlan, check_plan, resolve_policies
@@ -188,7 +187,7 @@ def run(args) -> int:
     curves: dict = {}
     partial = ""
     animations: list[Path] = []
-    with _SigtermAsInterrupt():
+    with sigterm_as_interrupt():
         try:
             evaluate(specs, plan, rows=rows, curves=curves)
         except KeyboardInterrupt:
@@ -237,22 +236,6 @@ def write_outputs(out: Path, rows, curves, specs, plan, args, warnings, partial,
     print()
     print(table)
     return finals
-
-
-class _SigtermAsInterrupt:
-    """Inside the block, SIGTERM raises KeyboardInterrupt like Ctrl-C (so that ``kill`` keeps what finished)."""
-
-    def __enter__(self):
-        self._old = signal.signal(signal.SIGTERM, self._raise)
-        return self
-
-    def __exit__(self, *exc):
-        signal.signal(signal.SIGTERM, self._old)
-        return False
-
-    @staticmethod
-    def _raise(signum, frame):
-        raise KeyboardInterrupt
 
 
 def main(argv: list[str] | None = None) -> int:

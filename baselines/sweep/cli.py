@@ -3,10 +3,7 @@
 from __future__ import annotations
 
 import argparse
-import contextlib
-import signal
 import sys
-import threading
 from collections.abc import Sequence
 
 from drill_env.cli import (
@@ -17,6 +14,7 @@ from drill_env.cli import (
     OneLineErrorParser,
     law_choices,
     print_error,
+    sigterm_as_interrupt,
 )
 from drill_env.files import check_output_dir
 from drill_env.params import LIMITS
@@ -220,23 +218,6 @@ def format_table(summary: dict) -> str:
     return "\n".join(lines)
 
 
-@contextlib.contextmanager
-def _sigterm_as_ctrl_c():
-    """Within the block SIGTERM (a batch scheduler's stop, ``kill``) ends the sweep like Ctrl-C."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def handler(signum, frame):
-        raise KeyboardInterrupt
-
-    previous = signal.signal(signal.SIGTERM, handler)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-
-
 def _prepare(args: argparse.Namespace, extra: dict) -> tuple[SweepConfig, SweepFolder, SweepResult]:
     """Everything that can be wrong with the input, checked before any simulation (CLIError/ValueError)."""
     config = config_from_args(args)
@@ -278,7 +259,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     what = "" if config.baseline == "pi" else f" of {config.baseline} ({config.axes[0]} x {config.axes[1]}, vector env)"
     print(f"sweep{what}: {len(config.panels)} panels x {config.kp.n} x {config.ki.n} = {config.n_points} "
           f"simulations of {config.t_end:g} s, backend {args.backend} -> {out}", file=sys.stderr)
-    with _sigterm_as_ctrl_c():
+    with sigterm_as_interrupt():
         try:
             result = run_sweep(config, backend=args.backend, ray_address=args.ray_address,
                                ray_num_cpus=args.ray_num_cpus, progress=not args.no_progress,
