@@ -79,7 +79,7 @@ def agent_env_kwargs(env_kwargs: dict[str, Any]) -> dict[str, Any]:
 
 #: How ``train.py`` vectorizes the training envs (the config's ``vec_env``): ``native`` -- the env's own vector
 #: env (``DrillStringVectorEnv``: one compiled call steps every sub-env) behind the SB3 adapter
-#: :class:`agents.vec_adapter.GymnasiumVecEnv`; ``dummy`` / ``subproc`` -- SB3's DummyVecEnv /
+#: :class:`agents.sb3.vec_adapter.GymnasiumVecEnv`; ``dummy`` / ``subproc`` -- SB3's DummyVecEnv /
 #: SubprocVecEnv of single envs, each in a ``Monitor``.
 VEC_ENV_KINDS = ("native", "dummy", "subproc")
 
@@ -87,7 +87,7 @@ VEC_ENV_KINDS = ("native", "dummy", "subproc")
 def resolve_vec_env(kind: str | None, env_id: str) -> str:
     """The vectorization to use: ``kind`` if given (CLIError if unknown or impossible), else ``native`` when
     the env id has a native vector env, else ``dummy``."""
-    from agents.vec_adapter import has_native_vector_env
+    from agents.sb3.vec_adapter import has_native_vector_env
 
     if kind is None:
         return "native" if has_native_vector_env(env_id) else "dummy"
@@ -116,7 +116,7 @@ def make_training_env(
     kind = resolve_vec_env(cfg.get("vec_env"), cfg["env_id"])
     kwargs = make_kwargs(cfg["env_kwargs"], cfg["env_id"])
     if kind == "native":
-        from agents.vec_adapter import native_vec_env
+        from agents.sb3.vec_adapter import native_vec_env
 
         try:
             venv = native_vec_env(cfg["env_id"], cfg["n_envs"], kwargs, seed=cfg["seed"], monitor_dir=monitor_dir,
@@ -135,7 +135,7 @@ def make_training_env(
         )
     lags = history_lags(cfg)
     if lags:  # inside VecNormalize: its statistics and SB3's replay buffer see the augmented observation
-        from agents.obs_history import make_vec_obs_history
+        from agents.sb3.obs_history import make_vec_obs_history
 
         venv = make_vec_obs_history(venv, lags)
     gamma = cfg["hyperparameters"].get("gamma", 0.99)
@@ -159,8 +159,8 @@ def make_training_env(
 
 
 def history_lags(cfg: dict[str, Any]) -> tuple[int, ...]:
-    """The observation-history lags in ticks of a run config (:mod:`agents.obs_history`; empty: none)."""
-    from agents.obs_history import lag_ticks
+    """The observation-history lags in ticks of a run config (:mod:`agents.sb3.obs_history`; empty: none)."""
+    from agents.sb3.obs_history import lag_ticks
     from drill_env.env_config import EnvConfig
 
     dt = float((cfg.get("env_kwargs") or {}).get("control_dt", EnvConfig.control_dt))

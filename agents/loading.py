@@ -1,5 +1,5 @@
 """The one loader of saved agents -- an SB3 run folder, pretrained folder, model zip or rl-zoo run, or a
-direct policy file (:mod:`agents.direct_policy`) -- ready to act on raw observations, and checking that an
+direct policy file (:mod:`agents.direct`) -- ready to act on raw observations, and checking that an
 agent fits an env.
 """
 
@@ -23,7 +23,7 @@ class LoadedAgent:
     """A saved agent ready to act on raw observations of the env it was trained on: where it came from, the
     interface it was trained with, and its ``policy`` (:class:`agents.predictor.RawObsPolicy`): an SB3 model
     behind its frozen observation statistics and history (:class:`agents.predictor.SB3OnRaw`, built from the
-    fields when not given), or a direct policy (:class:`agents.direct_policy.DirectPolicy`)."""
+    fields when not given), or a direct policy (:class:`agents.direct.policy.DirectPolicy`)."""
 
     name: str
     model: Any  #: the object with the trained ``observation_space`` / ``action_space`` (the SB3 model)
@@ -36,7 +36,7 @@ class LoadedAgent:
     obs_rms: Any = None  #: VecNormalize RunningMeanStd of observations, or None
     clip_obs: float = 10.0
     epsilon: float = 1e-8
-    #: observation-history lags in ticks (:mod:`agents.obs_history`; empty: the plain observation)
+    #: observation-history lags in ticks (:mod:`agents.sb3.obs_history`; empty: the plain observation)
     history_lags: tuple = ()
     policy: Any = None  #: what acts (:class:`agents.predictor.RawObsPolicy`)
 
@@ -153,7 +153,7 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
     """Load a saved agent (run folder, pretrained folder or model zip); CLIError on anything unusable."""
     import zipfile
 
-    from agents.direct_policy import policy_file
+    from agents.direct.policy import policy_file
 
     if policy_file(path) is not None:  # a direct-search policy (train.py --algo cmaes): a JSON file, no SB3 model
         return load_direct_agent(path, name=name)
@@ -220,7 +220,7 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
 def load_direct_agent(path: str | Path, name: str | None = None) -> LoadedAgent:
     """A direct policy (``train.py --algo cmaes``: a policy file, run folder or shipped folder) as a loaded
     agent; CLIError if unusable. The file carries the interface (tick, action scaling); no normalization."""
-    from agents.direct_policy import load_policy_file, policy_file
+    from agents.direct.policy import load_policy_file, policy_file
 
     policy = load_policy_file(path)
     path = Path(path)
@@ -259,10 +259,10 @@ def sniff_algo(model_path: Path) -> str:
 
 def check_spaces(agent: LoadedAgent, env) -> None:
     """CLIError unless the model's observation and action spaces are those of ``env`` (the observation with
-    the agent's observation history, :mod:`agents.obs_history`, when it has one)."""
+    the agent's observation history, :mod:`agents.sb3.obs_history`, when it has one)."""
     env_obs = env.observation_space
     if agent.history_lags:
-        from agents.obs_history import augmented_space
+        from agents.sb3.obs_history import augmented_space
 
         env_obs = augmented_space(env_obs, agent.history_lags)
     for what, ms, es in (

@@ -3,7 +3,7 @@
 Every policy the evaluation layer, the callbacks and the trainers step through :mod:`drill_env.rollout` has
 SB3's ``predict(obs, state=None, episode_start=None, deterministic=True) -> (action, state)`` on the env's
 own observations (one (n_obs,) or a batch (B, n_obs)): the classical baselines and the direct policies
-(:class:`agents.direct_policy.DirectPolicy`) do so natively; an SB3 model trained behind an observation
+(:class:`agents.direct.policy.DirectPolicy`) do so natively; an SB3 model trained behind an observation
 history and VecNormalize does so through :class:`SB3OnRaw`.
 """
 
@@ -44,11 +44,11 @@ def live_normalizer(model) -> Callable[[np.ndarray], np.ndarray]:
 
 
 class SB3OnRaw:
-    """An SB3 model acting on raw observations: the observation history (:mod:`agents.obs_history`, when
+    """An SB3 model acting on raw observations: the observation history (:mod:`agents.sb3.obs_history`, when
     ``lags``), then the normalization (``normalize``, e.g. :func:`stats_normalizer`), then ``model.predict``."""
 
     def __init__(self, model, normalize: Callable[[np.ndarray], np.ndarray] | None = None, lags: tuple[int, ...] = ()):
-        from agents.obs_history import PredictHistory
+        from agents.sb3.obs_history import PredictHistory
 
         self.model = model
         self.normalize = normalize

@@ -23,8 +23,8 @@ def ship(run_dir: Path, name: str, final: bool = False, root: Path | None = None
     run = RunPaths(run_dir)
     dest = (root or Path(__file__).resolve().parent / "pretrained") / name
     if (run.root / "best_policy.json").is_file():  # direct search
-        from agents.cmaes import MEAN_POLICY_FILE
-        from agents.direct_policy import RUN_POLICY_FILE, SHIPPED_POLICY_FILE
+        from agents.direct.config import MEAN_POLICY_FILE
+        from agents.direct.policy import RUN_POLICY_FILE, SHIPPED_POLICY_FILE
 
         src = run.root / (MEAN_POLICY_FILE if final else RUN_POLICY_FILE)
         for p in (src, run.config, run.command):

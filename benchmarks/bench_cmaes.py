@@ -8,7 +8,7 @@ distribution mean the trainer evaluates too):
 
 * **bare make_vec**: ``gymnasium.make_vec("DrillString-v0", num_envs=R, vectorization_mode=
   "vector_entry_point")`` stepped with a fixed action array for one episode (no policy, no resets inside);
-* **batched evaluation**: :meth:`agents.cmaes.BatchEvaluator.evaluate` of R rows (per-scenario resets, the
+* **batched evaluation**: :meth:`agents.direct.evaluator.BatchEvaluator.evaluate` of R rows (per-scenario resets, the
   policy's feature map and forward pass for all rows at every tick, the J accumulation);
 * **training**: ``Trainer.run`` for a few generations in a temporary run folder (ask / tell, the evaluation,
   TensorBoard, checkpoints), as generations per minute and env-steps/s.
@@ -62,11 +62,11 @@ def scenarios(n: int) -> list[tuple[float, float]]:
 
 def evaluation_rate(popsize: int, scen, t_end: float) -> dict[str, float]:
     """One batched evaluation of popsize + 1 candidates x the scenarios: env-steps/s, wall s, and the time in
-    the policy's forward pass (:func:`agents.direct_policy.act`) and in the vector env's ``step``."""
+    the policy's forward pass (:func:`agents.direct.features.act`) and in the vector env's ``step``."""
     import numpy as np
 
-    import agents.cmaes as cm
-    from agents.direct_policy import PolicyConfig, initial_params
+    import agents.direct.evaluator as cm
+    from agents.direct.features import PolicyConfig, initial_params
 
     cfg = PolicyConfig()
     x0 = initial_params(cfg, "dynwob")
@@ -106,7 +106,8 @@ def training_rate(popsize: int, scen, t_end: float, generations: int) -> dict[st
     """Trainer.run for ``generations`` generations in a temporary folder: rates from its own accounting."""
     import copy
 
-    from agents.cmaes import DEFAULTS, Trainer
+    from agents.direct.config import DEFAULTS
+    from agents.direct.trainer import Trainer
     from agents.rundir import RunPaths
 
     with tempfile.TemporaryDirectory() as tmp:

@@ -16,7 +16,7 @@ in the same invocation (``--bare-rows``, default 216 = (17 + 1) candidates x 12 
 For each algorithm, with the shipped hyperparameters (agents/hyperparams/<algo>.yml; SAC at its n_envs,
 PPO at its n_envs), one ``learn()`` run is timed on each VecEnv -- ``dummy`` (SB3's DummyVecEnv of
 ``gymnasium.make`` envs, each in a Monitor: what train.py used to do) and ``native`` (the env's
-``DrillStringVectorEnv`` behind :class:`agents.vec_adapter.GymnasiumVecEnv`, what train.py does now), both
+``DrillStringVectorEnv`` behind :class:`agents.sb3.vec_adapter.GymnasiumVecEnv`, what train.py does now), both
 behind VecNormalize, same seeds -- and the ratio of their env-steps/s is printed. Inside each run:
 
 * **env**: time in the VecEnv's ``step`` (the simulator, Monitor and VecNormalize included);

@@ -15,7 +15,7 @@ targets ``omega_ref`` / ``wob_ref`` (after any randomization; on a vector env al
 **A failed episode** (terminated: the state went non-finite) keeps its finite samples, and its J counts the
 rest of the horizon as a bit standing still (deviation 1), as the env's failure reward does; an episode with
 fewer than two finite samples has J = 1 and no other metric (NaN). CMA-ES's batched population evaluator
-(:class:`agents.cmaes.BatchEvaluator`) accumulates J on the fly instead and is tested against this loop.
+(:class:`agents.direct.evaluator.BatchEvaluator`) accumulates J on the fly instead and is tested against this loop.
 """
 
 from __future__ import annotations

@@ -1,7 +1,7 @@
 """Training wall time until a run first beats the best classical baseline at every paper WOB on
 ``DrillString-v0`` (issue 10's speed target), read from the run folder's own per-evaluation records.
 
-* SB3 runs (train.py --algo sac|ppo): ``eval_progress.csv`` (:class:`agents.callbacks.PaperEvalCallback`):
+* SB3 runs (train.py --algo sac|ppo): ``eval_progress.csv`` (:class:`agents.sb3.callbacks.PaperEvalCallback`):
   env steps, training wall time (evaluations included, earlier sessions of a resumed run added) and J at
   each ``eval_wob_kn`` (100 rpm, the deterministic policy). Older runs without it fall back to the
   TensorBoard scalars ``eval/J_<W>kN``, timed from the creation stamp of the event file (one session only).

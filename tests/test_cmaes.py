@@ -1,4 +1,4 @@
-"""train.py --algo cmaes: direct policy search on the native vector env (agents/cmaes.py, agents/direct_policy.py).
+"""train.py --algo cmaes: direct policy search on the native vector env (agents/direct/).
 
 Batched evaluation vs each candidate alone in gymnasium.make (bitwise), the warm start vs the paper's
 controllers, a smoke run that saves / reloads / evaluates, resume = uninterrupted run, SIGINT, Ray.
@@ -19,9 +19,11 @@ import numpy as np
 import pytest
 
 import drill_env  # noqa: F401
-import train
-from agents.cmaes import BatchEvaluator, EvalSpec, TrainState, episode_j, latest_checkpoint, wants_cmaes
-from agents.direct_policy import DirectPolicy, PolicyConfig, initial_params
+from agents import cli as train
+from agents.direct.evaluator import BatchEvaluator, EvalSpec, episode_j
+from agents.direct.features import PolicyConfig, initial_params
+from agents.direct.policy import DirectPolicy
+from agents.direct.trainer import TrainState, latest_checkpoint
 from agents.loading import load_agent
 from drill_env.rollout import episode_metrics, run_episode
 
@@ -87,7 +89,7 @@ def test_fitness_J_and_rop_are_what_evaluate_reports():
 
 def test_warm_start_from_a_policy_file(tmp_path):
     """--init PATH starts the search at that policy's parameters; a policy of another config is refused."""
-    from agents.cmaes import start_params
+    from agents.direct.trainer import start_params
     from drill_env.cli import CLIError
 
     cfg = PolicyConfig()
@@ -102,7 +104,7 @@ def test_warm_start_from_a_policy_file(tmp_path):
     np.testing.assert_array_equal(mixed[0], x.reshape(cfg.n_actions, -1)[0])
     np.testing.assert_array_equal(mixed[1], initial_params(cfg, "dynwob").reshape(cfg.n_actions, -1)[1])
     with pytest.raises(CLIError, match="torque= and wob="):
-        from agents.cmaes import _check_init
+        from agents.direct.config import _check_init
 
         _check_init("speed=pi")
 
@@ -215,7 +217,14 @@ def test_bad_input_is_one_error_line(tmp_path, capsys):
     assert len(err) == 1 and "unknown key 'popsizee'" in err[0]
     assert not (tmp_path / "x").exists()
     assert train.main(["--resume", str(tmp_path / "nowhere")]) == 2
-    assert wants_cmaes(["--algo", "cmaes"]) and wants_cmaes(["--algo=cmaes"]) and not wants_cmaes(["--algo", "sac"])
+    capsys.readouterr()
+    # one parser: a flag of the other family is one error line
+    assert train.main(["--algo", "cmaes", "--n-envs", "2", "--run-dir", str(tmp_path / "y")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["train.py: error: --n-envs is a SAC / PPO option; not with --algo cmaes"]
+    assert train.main(["--algo", "sac", "--generations", "2", "--run-dir", str(tmp_path / "y")]) == 2
+    assert capsys.readouterr().err.strip() == "train.py: error: --generations is a CMA-ES option; not with --algo sac"
+    assert not (tmp_path / "y").exists()
 
 
 def test_sigint_mid_run_leaves_a_resumable_checkpoint(tmp_path):
@@ -247,7 +256,7 @@ def test_sigint_mid_run_leaves_a_resumable_checkpoint(tmp_path):
 @pytest.mark.slow
 def test_ray_backend_equals_local():
     pytest.importorskip("ray")
-    from agents.cmaes import RayEvaluator
+    from agents.direct.evaluator import RayEvaluator
 
     cfg = PolicyConfig()
     params = candidates(cfg, "dynwob", n=3)

@@ -39,7 +39,7 @@ def rows(path: Path) -> list[dict[str, str]]:
 @pytest.fixture(scope="module")
 def agent_run(tmp_path_factory):
     """A tiny SAC run (0.1 s tick, 16 kN m torque range, VecNormalize) to evaluate."""
-    import train
+    from agents import cli as train
 
     run = tmp_path_factory.mktemp("agent") / "sac"
     args = ["--algo", "sac", "--run-dir", str(run), "--timesteps", "100", "--n-envs", "2", "--env-kwargs",

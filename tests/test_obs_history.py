@@ -1,4 +1,4 @@
-"""The observation history of the SB3 agents (agents/obs_history.py): the lag rule, the training VecEnv and
+"""The observation history of the SB3 agents (agents/sb3/obs_history.py): the lag rule, the training VecEnv and
 the loaded agent's predict see the same augmented observations."""
 
 import gymnasium as gym
@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 import drill_env  # noqa: F401
-from agents.obs_history import ObsHistory, PredictHistory, lag_ticks, make_vec_obs_history
+from agents.sb3.obs_history import ObsHistory, PredictHistory, lag_ticks, make_vec_obs_history
 
 
 def test_lags_in_ticks_and_bad_entries():

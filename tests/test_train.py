@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 import yaml
 
-import train
+from agents import cli as train
 from agents.config import parse_kv
 from agents.loading import load_agent, quiet_load
 from agents.rundir import latest_checkpoint

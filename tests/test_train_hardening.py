@@ -17,7 +17,7 @@ import pytest
 import yaml
 from conftest import one_line
 
-import train
+from agents import cli as train
 from agents.rundir import checkpoints, latest_checkpoint, read_meta
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -365,7 +365,7 @@ def test_native_vec_env_adapter_equals_dummy_vec_env():
     the same observations, rewards, dones, terminal observations and episode infos, bit for bit."""
     from stable_baselines3.common.env_util import make_vec_env
 
-    from agents.vec_adapter import native_vec_env
+    from agents.sb3.vec_adapter import native_vec_env
 
     kw = {"control_dt": 0.1, "t_end": 2.0, "randomize": {"wob_kn": [100, 160]}}
     a = make_vec_env("DrillString-v0", n_envs=3, seed=5, env_kwargs=kw)

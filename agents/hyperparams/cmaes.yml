@@ -1,6 +1,6 @@
-# Direct policy search (CMA-ES) on DrillString-v0 (python train.py --algo cmaes; agents/cmaes.py).
-# One section per env id, like the SB3 YAMLs; every key is documented in agents/cmaes.py (DEFAULTS) and the
-# policy keys in agents/direct_policy.py (PolicyConfig).
+# Direct policy search (CMA-ES) on DrillString-v0 (python train.py --algo cmaes; agents/direct/).
+# One section per env id, like the SB3 YAMLs; every key is documented in agents/direct/config.py (DEFAULTS) and the
+# policy keys in agents/direct/features.py (PolicyConfig).
 #
 # * one linear policy for every training scenario: WOB_ref 100-160 kN x omega_ref 80-120 rpm (12 scenarios,
 #   100 s each from the paper's start), each generation = (popsize + 1 mean) x 12 rows of one vector env;

@@ -11,7 +11,7 @@ DrillString-v0:
   eval_freq: 20000
   eval_wob_kn: [100, 120, 140, 160]
   checkpoint_freq: 100000
-  # memory (issue 10): the observation plus itself 0.5 / 1 / 1.5 / 2 s ago (agents/obs_history.py) -- the
+  # memory (issue 10): the observation plus itself 0.5 / 1 / 1.5 / 2 s ago (agents/sb3/obs_history.py) -- the
   # lags the direct-search policies use for the same reason: the surface sees the bit only through the
   # string's delayed torque and speed waves
   obs_history: {lags_s: [0.5, 1.0, 1.5, 2.0]}

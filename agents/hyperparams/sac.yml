@@ -5,7 +5,7 @@
 #   Table 3 PI loses < 0.2 J points at this tick, and a stick-slip period (~5 s) spans 50 decisions, not 500.
 # * n_steps 25: 25-step TD targets (2.5 s of reward per backup). With 1-step targets a 0.1 s action barely
 #   moves Q and SAC stalls at J ~ 70-100 %; with 25 it reaches ~12 % at 120 kN within 100k steps.
-# * warmup: for the first learning_starts steps, PI controllers of random gains (agents/warmup.py) act
+# * warmup: for the first learning_starts steps, PI controllers of random gains (agents/sb3/warmup.py) act
 #   instead of uniform random actions; uniform random torque spins the bit up to many times the target and
 #   leaves SAC on a stuck-bit plateau (J = 100 %) it does not leave.
 # * torque_max_knm 16: the paper's PI never needs more than 15.2 kN m (160 kN).
@@ -22,7 +22,7 @@ DrillString-v0:
   eval_freq: 20000
   eval_wob_kn: [100, 120, 140, 160]
   checkpoint_freq: 100000
-  # memory (issue 10): the observation plus itself 0.5 / 1 / 1.5 / 2 s ago (agents/obs_history.py) -- the
+  # memory (issue 10): the observation plus itself 0.5 / 1 / 1.5 / 2 s ago (agents/sb3/obs_history.py) -- the
   # lags the direct-search policies use for the same reason: the surface sees the bit only through the
   # string's delayed torque and speed waves
   obs_history: {lags_s: [0.5, 1.0, 1.5, 2.0]}

@@ -7,9 +7,9 @@ rl-zoo reads ``hyperparams`` from the module named by ``-conf``: here, the secti
 ``agents/hyperparams/<algo>.yml`` keyed by env id, flattened as zoo expects (the algorithm's
 hyperparameters beside ``n_timesteps``, ``policy``, ``n_envs``, ``normalize`` and ``env_kwargs``). What only
 ``train.py`` does is left out: the paper-scenario evaluation (``eval_freq``, ``eval_wob_kn``), the
-checkpoint period, the vectorization, the observation history (``obs_history``, :mod:`agents.obs_history`;
+checkpoint period, the vectorization, the observation history (``obs_history``, :mod:`agents.sb3.obs_history`;
 zoo's own ``frame_stack`` stacks consecutive frames, not lags of 0.5-2 s) and SAC's PI warm-up (``warmup``;
-under zoo, SAC warms up with uniform random actions, which agents/warmup.py explains is much worse here).
+under zoo, SAC warms up with uniform random actions, which agents/sb3/warmup.py explains is much worse here).
 Without ``-conf``, zoo falls back to its ``default`` section, which trains too.
 """
 

@@ -7,7 +7,7 @@ The training config key ``obs_history: {lags_s: [0.5, 1.0, 1.5, 2.0]}`` makes th
 
 the current observation first (so its channels keep their :data:`drill_env.observation.OBS_INDEX` positions), and
 before the episode has L_i ticks the first observation of the episode in place of the missing ones (the
-direct policies of :mod:`agents.direct_policy` use the same rule).
+direct policies of :mod:`agents.direct` use the same rule).
 
 One implementation, :class:`ObsHistory` (a ring buffer per row, numpy), serves both sides: the training VecEnv
 :class:`VecObsHistory` (inside VecNormalize, so the statistics cover the augmented vector and SB3's replay buffer

@@ -1,0 +1,63 @@
+"""``train.py --algo cmaes``: the parser of the CMA-ES trainer, its run folder opened or resumed, and ``main``."""
+
+from __future__ import annotations
+
+import math
+import time
+from pathlib import Path
+from typing import Any
+
+from agents.config import (
+    read_config,
+)
+from agents.direct.algorithm import CMAES
+from agents.direct.config import ALGO, resolve_config, validate
+from agents.direct.trainer import TrainState, latest_checkpoint
+from agents.rundir import RunPaths
+from drill_env.cli import CLIError
+
+# --------------------------------------------------------------------------------------------------
+# command line
+
+
+def open_run(args) -> tuple[RunPaths, dict[str, Any], TrainState | None]:
+    if args.resume is not None:
+        run = RunPaths(Path(args.resume))
+        if not run.root.is_dir():
+            raise CLIError(f"--resume: no such run folder {args.resume!r}")
+        cfg = read_config(run.config)
+        if cfg.get("algo") != ALGO:
+            raise CLIError(f"--resume: {args.resume!r} is not a cmaes run (algo {cfg.get('algo')!r})")
+        if args.env_kwargs or args.params or args.init or args.hyperparams:
+            raise CLIError("--resume continues the run's own config; --env-kwargs/--params/--init/--hyperparams "
+                           "not allowed")
+        if args.generations is not None:
+            cfg["generations"] = args.generations
+        if args.checkpoint_every is not None:
+            cfg["checkpoint_every"] = args.checkpoint_every
+        validate(cfg)
+        path = latest_checkpoint(run.checkpoints)
+        if path is None:
+            raise CLIError(f"--resume: no checkpoint in {str(run.checkpoints)!r}")
+        try:
+            state = TrainState.loads(path.read_bytes())
+        except Exception as exc:  # noqa: BLE001 -- any unpickling failure is a corrupt checkpoint for the user
+            raise CLIError(f"{path}: cannot load the checkpoint ({exc})") from None
+        return run, cfg, state
+    if not args.algo:
+        raise CLIError("--algo is required unless --resume is given")
+    cfg = resolve_config(args)
+    run = RunPaths(Path(args.run_dir) if args.run_dir else Path("runs") / f"{ALGO}_{time.strftime('%Y%m%d-%H%M%S')}")
+    if run.config.exists():
+        raise CLIError(f"--run-dir {str(run.root)!r} already holds a run; use --resume or another folder")
+    return run, cfg, None
+
+
+def train(args, log=print) -> int:
+    run, cfg, state = open_run(args)
+    if args.max_minutes is not None and not (math.isfinite(args.max_minutes) and args.max_minutes > 0):
+        raise CLIError(f"--max-minutes = {args.max_minutes} is out of range; allowed: number > 0")
+    if args.backend != "ray" and (args.ray_address or args.ray_cpus):
+        raise CLIError("--ray-address / --ray-cpus need --backend ray")
+    algo = CMAES(cfg, run.root, args.backend, args.ray_address, args.ray_cpus, log=log)
+    return algo.learn(args.max_minutes, state=state, command=args.command).exit_code

@@ -1,0 +1,191 @@
+"""CMA-ES direct policy search (``train.py --algo cmaes``): the trainer's settings -- defaults, the hyperparameter
+YAML section, ``--params``, checks -- and the env and policy configs they give."""
+
+from __future__ import annotations
+
+import copy
+import math
+import re
+from pathlib import Path
+from typing import Any
+
+from agents.config import (
+    default_hyperparams_path,
+    parse_kv,
+    read_yaml_section,
+)
+from agents.direct.features import INITS, PolicyConfig
+from agents.direct.policy import policy_file
+from drill_env.cli import CLIError
+from drill_env.files import display_path
+
+ALGO = "cmaes"
+PROG = "train.py"
+BACKENDS = ("local", "ray")
+CKPT_RE = re.compile(r"^cma_gen_(\d+)\.pkl$")
+CKPT_FORMAT = "drill_env.cmaes_checkpoint/1"
+MEAN_POLICY_FILE = "mean_policy.json"
+PROGRESS_FILE = "progress.csv"
+#: The trainer's config keys (a hyperparameter YAML section, ``--params``) and their defaults.
+DEFAULTS: dict[str, Any] = {
+    "generations": 100,
+    "popsize": None,  # None: cma's default 4 + floor(3 ln P)
+    "sigma0": 0.05,
+    "init": "dynwob",
+    "policy": {},
+    "train_scenarios": {"wob_kn": [100.0, 120.0, 140.0, 160.0], "rpm": [80.0, 100.0, 120.0]},
+    "env_kwargs": {},
+    "penalties": {"torque_rate": 0.0, "wob_rate": 0.0, "rop_shortfall": 0.0, "rop_floor": 0.0},
+    "eval_mean": True,
+    "resample_seeds": False,
+    "checkpoint_every": 1,
+    "keep_checkpoints": 3,
+    "plateau_generations": 0,
+    "plateau_tol": 1e-4,
+    "cma_options": {},
+}
+PENALTY_KEYS = ("torque_rate", "wob_rate", "rop_shortfall", "rop_floor")
+
+
+class Interrupted(Exception):
+    """A stop was requested while a generation was being evaluated."""
+
+
+# --------------------------------------------------------------------------------------------------
+# config
+
+
+def load_section(path: Path, env_id: str) -> dict[str, Any]:
+    """The ``env_id`` section of a cmaes hyperparameter YAML, keys checked; CLIError otherwise."""
+    section = read_yaml_section(path, env_id)
+    check_keys(section, f"--hyperparams: {path} [{env_id}]")
+    return section
+
+
+def check_keys(d: dict[str, Any], where: str) -> None:
+    unknown = sorted(set(d) - set(DEFAULTS))
+    if unknown:
+        raise CLIError(f"{where} has unknown key {unknown[0]!r}; allowed: {', '.join(DEFAULTS)}")
+
+
+def scenarios_of(cfg: dict[str, Any]) -> list[tuple[float, float]]:
+    """The (WOB_ref kN, omega_ref rpm) training scenarios: every WOB with every rpm."""
+    ts = cfg["train_scenarios"]
+    if not isinstance(ts, dict) or set(ts) - {"wob_kn", "rpm"} or not ts.get("wob_kn") or not ts.get("rpm"):
+        raise CLIError(f"train_scenarios = {ts!r}: expected {{wob_kn: [kN, ...], rpm: [rpm, ...]}}")
+    try:
+        return [(float(w), float(r)) for w in ts["wob_kn"] for r in ts["rpm"]]
+    except (TypeError, ValueError):
+        raise CLIError(f"train_scenarios = {ts!r}: WOBs and rpms must be numbers") from None
+
+
+def validate(cfg: dict[str, Any]) -> None:
+    """CLIError naming the first bad trainer setting."""
+
+    def integer(key, lo):
+        v = cfg[key]
+        if isinstance(v, bool) or not isinstance(v, int) or v < lo:
+            raise CLIError(f"{key} = {v!r} is out of range; allowed: integer >= {lo}")
+
+    integer("generations", 1)
+    integer("checkpoint_every", 1)
+    integer("keep_checkpoints", 1)
+    integer("plateau_generations", 0)
+    if cfg["popsize"] is not None:
+        integer("popsize", 2)
+    s = cfg["sigma0"]
+    if isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s) and s > 0):
+        raise CLIError(f"sigma0 = {s!r} is out of range; allowed: number > 0")
+    _check_init(cfg["init"])
+    pen = cfg["penalties"] or {}
+    if not isinstance(pen, dict) or set(pen) - set(PENALTY_KEYS):
+        raise CLIError(f"penalties = {pen!r}: allowed keys {', '.join(PENALTY_KEYS)}")
+    for k, v in pen.items():
+        if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
+            raise CLIError(f"penalties.{k} = {v!r} is out of range; allowed: number >= 0")
+    for key in ("policy", "env_kwargs", "cma_options"):
+        if not isinstance(cfg[key] or {}, dict):
+            raise CLIError(f"{key} = {cfg[key]!r}: expected a mapping")
+    for key in ("eval_mean", "resample_seeds"):
+        if not isinstance(cfg[key], bool):
+            raise CLIError(f"{key} must be true or false, got {cfg[key]!r}")
+    scenarios_of(cfg)
+
+
+def resolve_config(args) -> dict[str, Any]:
+    """The full config of a new run: the defaults, the YAML section, then the command-line overrides."""
+    hp_path = Path(args.hyperparams) if args.hyperparams else default_hyperparams_path(ALGO)
+    section = load_section(hp_path, args.env)
+    over = parse_kv(args.params, "--params")
+    check_keys(over, "--params")
+    cfg = copy.deepcopy(DEFAULTS)
+    for src in (section, over):
+        for k, v in src.items():
+            if k in ("policy", "penalties", "cma_options", "env_kwargs") and isinstance(v, dict):
+                cfg[k] = {**(cfg[k] or {}), **v}
+            else:
+                cfg[k] = v
+    cfg["env_kwargs"] = {**(cfg["env_kwargs"] or {}), **parse_kv(args.env_kwargs, "--env-kwargs")}
+    if args.generations is not None:
+        cfg["generations"] = args.generations
+    if args.init is not None:
+        cfg["init"] = args.init
+    if args.checkpoint_every is not None:
+        cfg["checkpoint_every"] = args.checkpoint_every
+    cfg["penalties"] = {k: float((cfg["penalties"] or {}).get(k, 0.0)) for k in PENALTY_KEYS} | {
+        k: v for k, v in (cfg["penalties"] or {}).items() if k not in PENALTY_KEYS}
+    validate(cfg)
+    return {"algo": ALGO, "env_id": args.env, "seed": args.seed, "hyperparams_file": display_path(hp_path),
+            "warm_started": cfg["init"] != "zero", **cfg}
+
+
+def env_config(env_id: str, env_kwargs: dict[str, Any]):
+    """The EnvConfig of the training env (validates the kwargs: CLIError naming the bad one)."""
+    import gymnasium as gym
+
+    import drill_env  # noqa: F401 -- registers the ids
+
+    try:
+        env = gym.make_vec(env_id, num_envs=1, vectorization_mode="vector_entry_point", **env_kwargs)
+    except gym.error.Error as exc:
+        raise CLIError(f"env {env_id!r}: {exc}") from None
+    except (ValueError, TypeError) as exc:
+        raise CLIError(f"env kwargs {env_kwargs}: {exc}") from None
+    try:
+        return env.unwrapped.config if hasattr(env, "unwrapped") else env.config
+    finally:
+        env.close()
+
+
+def policy_config(cfg: dict[str, Any]) -> PolicyConfig:
+    """The policy of a run config, with the env interface (tick, torque range, WOB span) of its env."""
+    ec = env_config(cfg["env_id"], cfg["env_kwargs"])
+    try:
+        return PolicyConfig.from_dict({**(cfg["policy"] or {}), "control_dt": ec.control_dt,
+                                       "torque_max_knm": ec.torque_max_knm, "wob_offset_frac": ec.wob_offset_frac,
+                                       "obs_mode": ec.obs_mode})
+    except ValueError as exc:
+        raise CLIError(str(exc)) from None
+
+
+def init_sources(init: str) -> dict[str, str] | None:
+    """``torque=SRC,wob=SRC`` (each action's row of Theta from its own source) as {action: SRC}; None for a
+    single source."""
+    if "=" not in str(init):
+        return None
+    out = {}
+    for part in str(init).split(","):
+        k, _, v = part.partition("=")
+        out[k.strip()] = v.strip()
+    return out
+
+
+def _check_init(init: str) -> None:
+    srcs = init_sources(init)
+    for src in (srcs.values() if srcs else [init]):
+        if src not in INITS and policy_file(src) is None:
+            raise CLIError(f"init = {init!r} is not allowed; allowed: {', '.join(INITS)}, a direct policy (policy "
+                           ".json, cmaes run folder or shipped folder) of the same policy config, or "
+                           "torque=SRC,wob=SRC (each action's row from one of those)")
+    if srcs and set(srcs) - set(("torque", "wob")):
+        raise CLIError(f"init = {init!r}: per-action sources are named torque= and wob=")

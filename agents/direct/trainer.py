@@ -1,0 +1,444 @@
+"""Direct policy search with CMA-ES on the native vector env: ``python train.py --algo cmaes``.
+
+Examples::
+
+    python train.py --algo cmaes                                    # agents/hyperparams/cmaes.yml
+    python train.py --algo cmaes --init zero --generations 50 --params popsize=12 'policy={class: mlp}'
+    python train.py --algo cmaes --env-kwargs t_end=5 --generations 3 --run-dir runs/cmaes_smoke
+    python train.py --algo cmaes --backend ray --ray-address auto   # a generation's chunks on a Ray cluster
+    python train.py --resume runs/cmaes_20250101-120000 --generations 400
+
+**What is searched.** The parameters of one direct policy (:mod:`agents.direct.features`: linear on a feature
+map of the surface observation with a short history, or a small MLP; optionally scheduled on WOB_ref and
+omega_ref) for all training scenarios at once, with the ``cma`` package's ``CMAEvolutionStrategy``
+(ask / tell).
+
+**One batched call per generation.** A generation's candidates (plus the distribution mean, reported as
+``J_mean_policy``), times the training scenarios, are the rows of ONE native vector env
+(``gymnasium.make_vec(..., vectorization_mode="vector_entry_point")``): row c S + s runs candidate c on
+scenario s. Each scenario's rows are started by one ``reset(options={"wob_kn", "rpm", "reset_mask"})`` (a
+loop over the scenarios, not the candidates), then every tick is one :func:`agents.direct.features.act` on
+all rows -- parameters of shape (rows, P) -- and one ``step``. ``--backend ray`` splits the candidates into
+chunks, each chunk the same batched evaluation in a Ray task (:class:`RayEvaluator`).
+
+**Fitness** (lower is better): the mean over the training scenarios of J plus the optional penalties.
+J is eq. (5) as ``evaluate.py`` reports it (the trapezoidal mean of |w_b - w_ref| / w_ref over the
+samples t_0..t_N, :mod:`drill_env.metrics`), computed from the env's ``reward_deviation`` terms (the
+rectangle-rule mean of the reward, -J_rect, plus the end correction (e_0 - e_N) / (2N)), so env reward
+penalties never enter it. Penalties (``penalties`` in the config, default 0): ``torque_rate`` and
+``wob_rate`` times the mean |change of the action| per tick of that channel; ``rop_shortfall`` times
+max(0, ``rop_floor`` - ROP ratio), the ROP ratio mean(WOB w_b) / (WOB_ref w_ref) of the episode (rectangle
+rule over the ticks; :func:`drill_env.metrics.rop_ratio` is its trapezoidal twin) -- so a policy cannot buy J
+by drilling with less WOB (the issue 10 rule "ROP ratio >= the baseline's").
+
+**Run folder** (the SB3 agents' layout, :mod:`agents.rundir`): ``config.yml``, ``command.txt`` (one line
+per start / resume), ``tb/`` (TensorBoard: ``train/fitness_best``, ``train/fitness_mean``, ``train/J_best``,
+``train/J_best_<W>kN`` (the generation's best candidate, mean over the training rpms), ``train/J_mean_policy``
+and per WOB, ``train/J_best_so_far``, ``train/sigma``, ``time/*``), ``progress.csv`` (the same, one row a
+generation), ``checkpoints/cma_gen_<G>.pkl`` (the pickled ``CMAEvolutionStrategy``, the generation count, the state
+of its random generator (:class:`SeededRandn`, seeded with ``--seed``), the best so far; every ``checkpoint_every``
+generations and on every stop), ``best_policy.json`` (the best candidate seen: the policy file that
+``evaluate.py`` loads), ``mean_policy.json`` (the distribution mean at the last checkpoint), ``best.json``.
+
+**Stopping.** After ``generations`` generations; ``--max-minutes`` of wall time in this invocation;
+``plateau_generations`` generations without an improvement of the best fitness by ``plateau_tol``; or
+cma's own termination criteria. SIGINT (Ctrl-C) and SIGTERM abort the running generation and write a
+checkpoint of the state before it (``--resume`` re-runs it identically); exit code 130. A second signal
+interrupts at once. Exit code 2 with one ``error:`` line on bad input.
+"""
+
+from __future__ import annotations
+
+import copy
+import csv
+import json
+import math
+import pickle
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from agents.direct.config import (
+    ALGO,
+    CKPT_FORMAT,
+    CKPT_RE,
+    MEAN_POLICY_FILE,
+    PROGRESS_FILE,
+    Interrupted,
+    init_sources,
+    policy_config,
+    scenarios_of,
+)
+from agents.direct.evaluator import BatchEvaluator, EvalResult, EvalSpec, RayEvaluator
+from agents.direct.features import INITS, PolicyConfig, initial_params
+from agents.direct.policy import RUN_POLICY_FILE, DirectPolicy, load_policy_file
+from agents.rundir import RunPaths, append_csv_row, write_timing
+from drill_env.cli import EXIT_INTERRUPTED, CLIError, StopFlag
+from drill_env.files import atomic_output
+
+# --------------------------------------------------------------------------------------------------
+# checkpoints
+
+
+class SeededRandn:
+    """cma's ``randn`` option: standard normals of shape ``(lam, N)`` from the run's own numpy Generator.
+
+    cma samples every candidate through its ``randn`` option (by default the legacy global
+    ``np.random.randn``). Giving it this object instead keeps the search's randomness out of numpy's global
+    state, where anything else in the process could draw from it, and inside the pickled strategy, so that a
+    checkpoint resumes the very same sequence of candidates.
+    """
+
+    def __init__(self, seed: int):
+        self.rng = np.random.default_rng(seed)
+
+    def __call__(self, *shape: int) -> np.ndarray:
+        return self.rng.standard_normal(shape)
+
+    @property
+    def state(self) -> dict:
+        return copy.deepcopy(self.rng.bit_generator.state)
+
+    @state.setter
+    def state(self, value: dict) -> None:
+        self.rng.bit_generator.state = copy.deepcopy(value)
+
+
+def checkpoint_path(run: RunPaths, generation: int) -> Path:
+    return run.checkpoints / f"cma_gen_{generation:05d}.pkl"
+
+
+def latest_checkpoint(ckpt_dir: Path) -> Path | None:
+    if not ckpt_dir.is_dir():
+        return None
+    gens = [(int(m.group(1)), p) for p in ckpt_dir.iterdir() if (m := CKPT_RE.match(p.name))]
+    return max(gens)[1] if gens else None
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    with atomic_output(path) as tmp:
+        tmp.write_bytes(data)
+
+
+@dataclass
+class TrainState:
+    """Everything a generation boundary needs to continue: what a checkpoint holds."""
+
+    es: Any
+    generation: int  #: completed generations
+    rng_state: dict  #: the bit-generator state of the strategy's sampler (:class:`SeededRandn`)
+    best_params: np.ndarray | None = None
+    best_fitness: float = math.inf
+    best_J: list | None = None  #: J per scenario of the best
+    best_generation: int = 0  #: 1-based generation of the best (0: none yet)
+    best_what: str = ""  #: "candidate" or "distribution mean"
+    history: list[float] = field(default_factory=list)  #: best-so-far fitness after each generation
+    wall_s: float = 0.0  #: training wall time over all invocations
+    env_steps: int = 0
+
+    def dumps(self) -> bytes:
+        d = dict(self.__dict__)
+        d["es"] = self.es.pickle_dumps()
+        d["format"] = CKPT_FORMAT
+        return pickle.dumps(d)
+
+    @classmethod
+    def loads(cls, data: bytes) -> TrainState:
+        d = pickle.loads(data)
+        if not isinstance(d, dict) or d.pop("format", None) != CKPT_FORMAT:
+            raise ValueError("not a cmaes checkpoint")
+        d["es"] = pickle.loads(d["es"])
+        randn = d["es"].opts.get("randn")
+        if not isinstance(randn, SeededRandn):
+            raise ValueError("the strategy does not sample from a SeededRandn")
+        randn.state = d["rng_state"]  # (the pickled strategy holds the same state; this makes it explicit)
+        return cls(**d)
+
+
+def save_checkpoint(run: RunPaths, snapshot: bytes, generation: int, keep: int) -> Path:
+    run.checkpoints.mkdir(parents=True, exist_ok=True)
+    path = checkpoint_path(run, generation)
+    _atomic_write(path, snapshot)
+    gens = sorted(int(m.group(1)) for p in run.checkpoints.iterdir() if (m := CKPT_RE.match(p.name)))
+    for g in gens[:-keep]:
+        checkpoint_path(run, g).unlink(missing_ok=True)
+    return path
+
+
+def start_params(pcfg: PolicyConfig, init: str, seed: int) -> np.ndarray:
+    """Generation 0's mean: :func:`agents.direct.features.initial_params` for zero / pi / dynwob, else the
+    parameters of the direct policy at path ``init`` (a warm start from an earlier search), whose policy
+    config must equal the run's; ``torque=SRC,wob=SRC`` takes each action's row of Theta from its own source
+    (linear policies; e.g. an earlier search's torque law with the paper's dynamic-WOB law)."""
+    srcs = init_sources(init)
+    if srcs is not None:
+        if pcfg.policy_class != "linear":
+            raise CLIError(f"init = {init!r}: per-action sources need policy class linear")
+        rows = start_params(pcfg, "zero", seed).reshape(pcfg.n_actions, -1)
+        for a, src in srcs.items():
+            if a not in pcfg.actions:
+                raise CLIError(f"init = {init!r}: the policy has no {a} action (policy.actions {list(pcfg.actions)})")
+            i = list(pcfg.actions).index(a)
+            rows[i] = start_params(pcfg, src, seed).reshape(pcfg.n_actions, -1)[i]
+        return rows.reshape(-1)
+    if init in INITS:
+        return initial_params(pcfg, init, seed=seed)
+    pol = load_policy_file(init)
+    if pol.config.to_dict() != pcfg.to_dict():
+        raise CLIError(f"init = {init!r}: its policy config differs from the run's (policy: in the YAML); "
+                       "a warm start needs the same features, schedule and class")
+    return np.asarray(pol.params, dtype=np.float64).copy()
+
+
+def new_state(cfg: dict[str, Any], pcfg: PolicyConfig) -> TrainState:
+    import cma
+
+    x0 = start_params(pcfg, cfg["init"], seed=cfg["seed"])
+    # no log files, no console output, no termination by tolerances (the trainer's own criteria govern)
+    opts = {"randn": SeededRandn(int(cfg["seed"])), "seed": math.nan, "verbose": -9, "verb_log": 0, "verb_disp": 0,
+            "maxiter": math.inf,
+            "tolx": 0, "tolfun": 0, "tolfunhist": 0, "tolstagnation": math.inf}
+    if cfg["popsize"] is not None:
+        opts["popsize"] = int(cfg["popsize"])
+    opts.update(cfg.get("cma_options") or {})
+    try:
+        es = cma.CMAEvolutionStrategy(x0, float(cfg["sigma0"]), opts)
+    except (ValueError, TypeError) as exc:
+        raise CLIError(f"cma_options: {exc}") from None
+    return TrainState(es, 0, es.opts["randn"].state)
+
+
+# --------------------------------------------------------------------------------------------------
+# the training loop
+
+
+def seeds_for(cfg: dict[str, Any], generation: int, n_scenarios: int) -> list[int]:
+    """Reset seed of each training scenario in a generation (the same for every candidate: common random
+    numbers); with ``resample_seeds`` new ones every generation."""
+    base = int(cfg["seed"]) + (1000 * generation if cfg["resample_seeds"] else 0)
+    return [base + s for s in range(n_scenarios)]
+
+
+def _scenario_key(wob: float, rpm: float) -> str:
+    return f"{wob:g}kN_{rpm:g}rpm"
+
+
+def policy_meta(cfg: dict[str, Any], scenarios, generation: int, fitness: float, J, what: str) -> dict[str, Any]:
+    return {
+        "algo": ALGO,
+        "env_id": cfg["env_id"],
+        "what": what,
+        "init": cfg["init"],
+        "warm_started": cfg["init"] != "zero",
+        "seed": cfg["seed"],
+        "generation": generation,
+        "fitness": float(fitness),
+        "train_J": {_scenario_key(w, r): float(j) for (w, r), j in zip(scenarios, J, strict=True)} if J is not None
+        else None,
+        "env_kwargs": cfg["env_kwargs"],
+    }
+
+
+class Trainer:
+    """One run: its folder, config, policy, evaluator, CMA state; :meth:`run` the generation loop."""
+
+    def __init__(self, run: RunPaths, cfg: dict[str, Any], state: TrainState | None, backend: str,
+                 ray_address: str | None = None, ray_cpus: int | None = None, log=print):
+        self.run_paths = run
+        self.cfg = cfg
+        self.log = log
+        self.pcfg = policy_config(cfg)
+        self.scenarios = scenarios_of(cfg)
+        self.state = state if state is not None else new_state(cfg, self.pcfg)
+        if self.state.es.N != self.pcfg.n_params:
+            raise CLIError(f"the checkpoint has {self.state.es.N} parameters, the policy of config.yml "
+                           f"{self.pcfg.n_params}")
+        self.spec = EvalSpec(cfg["env_id"], dict(cfg["env_kwargs"]), tuple(self.scenarios), self.pcfg.to_dict(),
+                             dict(cfg["penalties"]))
+        self.backend = backend
+        if backend == "ray":
+            self.evaluator = RayEvaluator(self.spec, ray_address, ray_cpus)
+        else:
+            self.evaluator = BatchEvaluator(self.spec)
+        self.stop = StopFlag()
+        self.writer = None
+
+    # ---- outputs
+
+    def _writer(self):
+        if self.writer is None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            purge = self.state.generation + 1 if self.state.generation > 0 else None
+            self.writer = SummaryWriter(log_dir=str(self.run_paths.tb), purge_step=purge)
+        return self.writer
+
+    def _log_generation(self, g: int, res: EvalResult, pop: int, sigma: float, wall: float) -> dict[str, Any]:
+        fit = res.fitness
+        ib = int(np.argmin(fit[:pop]))
+        wobs = sorted({w for w, _ in self.scenarios})
+        row: dict[str, Any] = {
+            "generation": g,
+            "fitness_best": float(fit[ib]),
+            "fitness_mean": float(fit[:pop].mean()),
+            "J_best": float(res.J[ib].mean()),
+            "J_best_so_far": float(self.state.best_fitness),
+            "sigma": sigma,
+        }
+        if res.J.shape[0] > pop:
+            row["J_mean_policy"] = float(res.J[pop].mean())
+        for w in wobs:
+            sel = [i for i, (ww, _) in enumerate(self.scenarios) if ww == w]
+            row[f"J_best_{w:g}kN"] = float(res.J[ib, sel].mean())
+            if res.rop is not None:
+                row[f"rop_best_{w:g}kN"] = float(res.rop[ib, sel].mean())
+            if res.J.shape[0] > pop:
+                row[f"J_mean_policy_{w:g}kN"] = float(res.J[pop, sel].mean())
+        for i, (ww, rr) in enumerate(self.scenarios):  # per scenario: what the time to beat the baselines reads
+            row[f"J_best_{_scenario_key(ww, rr)}"] = float(res.J[ib, i])
+        row["wall_s"] = self.state.wall_s
+        row["gen_wall_s"] = wall
+        row["env_steps"] = self.state.env_steps
+        row["env_steps_per_s"] = res.env_steps / max(wall, 1e-9)
+        w = self._writer()
+        for k, v in row.items():
+            if k != "generation":
+                w.add_scalar(("time/" if k in ("wall_s", "gen_wall_s", "env_steps", "env_steps_per_s") else "train/")
+                             + k, v, g)
+        w.flush()
+        append_csv_row(self.run_paths.root / PROGRESS_FILE, row)
+        return row
+
+    def _trim_progress(self) -> None:
+        """On resume: drop progress rows of generations after the checkpoint (they are run again)."""
+        path = self.run_paths.root / PROGRESS_FILE
+        if not path.is_file():
+            return
+        with open(path, newline="") as fh:
+            rows = list(csv.DictReader(fh))
+        keep = [r for r in rows if int(r["generation"]) <= self.state.generation]
+        if len(keep) != len(rows):
+            with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
+                if keep:
+                    wr = csv.DictWriter(fh, fieldnames=list(keep[0]))
+                    wr.writeheader()
+                    wr.writerows(keep)
+
+    def _save_best(self) -> None:
+        st = self.state
+        if st.best_params is None:
+            return
+        meta = policy_meta(self.cfg, self.scenarios, st.best_generation, st.best_fitness, st.best_J,
+                           f"best of the run: the {st.best_what or 'candidate'} of generation {st.best_generation}")
+        DirectPolicy(self.pcfg, st.best_params, meta).save(self.run_paths.root / RUN_POLICY_FILE)
+        best = {"generation": st.best_generation, "fitness": st.best_fitness,
+                "J_mean": float(np.mean(st.best_J)), "train_J": meta["train_J"]}
+        _atomic_write(self.run_paths.best_json, (json.dumps(best, indent=1) + "\n").encode())
+
+    def _save_mean(self) -> None:
+        es = self.state.es
+        meta = policy_meta(self.cfg, self.scenarios, self.state.generation, math.nan, None, "distribution mean")
+        DirectPolicy(self.pcfg, np.asarray(es.mean), meta).save(self.run_paths.root / MEAN_POLICY_FILE)
+
+    # ---- the loop
+
+    def run(self, max_minutes: float | None = None) -> int:
+        st, cfg = self.state, self.cfg
+        total = int(cfg["generations"])
+        if st.generation >= total:
+            self.log(f"[cmaes] {self.run_paths.root} already has {st.generation} >= {total} generations; "
+                     f"nothing to do")
+            return 0
+        self._trim_progress()
+        pop = st.es.popsize
+        rows = (pop + int(cfg["eval_mean"])) * len(self.scenarios)
+        self.log(f"[cmaes] {cfg['env_id']} {json.dumps(cfg['env_kwargs'])}: {self.pcfg.policy_class} policy, "
+                 f"{self.pcfg.n_params} parameters, popsize {pop}, {len(self.scenarios)} scenarios -> "
+                 f"{rows} rows per generation ({self.backend}), init {cfg['init']}"
+                 f"{' (warm-started)' if cfg['init'] != 'zero' else ''}; generations {st.generation}..{total} "
+                 f"-> {self.run_paths.root}")
+        t_start = time.perf_counter()
+        self.stop.install()
+        snapshot, snap_gen = st.dumps(), st.generation
+        reason = "done"
+        try:
+            while st.generation < total:
+                t0 = time.perf_counter()
+                X = np.asarray(st.es.ask(), dtype=np.float64)
+                batch = np.vstack([X, np.asarray(st.es.mean, dtype=np.float64)[None]]) if cfg["eval_mean"] else X
+                try:
+                    res = self.evaluator.evaluate(batch, seeds_for(cfg, st.generation, len(self.scenarios)),
+                                                  stop=self.stop)
+                except (Interrupted, KeyboardInterrupt):
+                    reason = "interrupted"
+                    break
+                fit = res.fitness
+                st.es.tell(list(X), [float(f) for f in fit[:pop]])
+                st.rng_state = st.es.opts["randn"].state
+                improved = False
+                for i in range(batch.shape[0]):
+                    if fit[i] < st.best_fitness:
+                        st.best_fitness, st.best_params = float(fit[i]), batch[i].copy()
+                        st.best_J, st.best_generation = [float(j) for j in res.J[i]], st.generation + 1
+                        st.best_what = "distribution mean" if i >= pop else "candidate"
+                        improved = True
+                wall = time.perf_counter() - t0
+                st.wall_s += wall
+                st.env_steps += res.env_steps
+                st.history.append(st.best_fitness)
+                row = self._log_generation(st.generation + 1, res, pop, float(st.es.sigma), wall)
+                st.generation += 1
+                if improved:
+                    self._save_best()
+                snapshot, snap_gen = st.dumps(), st.generation
+                last = st.generation >= total
+                if st.generation % int(cfg["checkpoint_every"]) == 0 or last:
+                    save_checkpoint(self.run_paths, snapshot, st.generation, int(cfg["keep_checkpoints"]))
+                    self._save_mean()
+                    write_timing(self.run_paths, ALGO, int(cfg["seed"]), st.wall_s, st.env_steps,
+                                 generations=st.generation)
+                mp = f", mean policy {100 * row['J_mean_policy']:.2f} %" if "J_mean_policy" in row else ""
+                self.log(f"[cmaes] gen {st.generation}/{total}: best {100 * row['fitness_best']:.2f} %, "
+                         f"pop mean {100 * row['fitness_mean']:.2f} %{mp}, best so far "
+                         f"{100 * st.best_fitness:.2f} %, sigma {row['sigma']:.4f}, {wall:.1f} s "
+                         f"({row['env_steps_per_s']:.0f} env-steps/s)")
+                if last:
+                    break
+                if self.stop():
+                    reason = "interrupted"
+                    break
+                if max_minutes is not None and time.perf_counter() - t_start > 60.0 * max_minutes:
+                    reason = "budget"
+                    break
+                pg = int(cfg["plateau_generations"])
+                if pg and len(st.history) > pg and st.history[-pg - 1] - st.history[-1] < float(cfg["plateau_tol"]):
+                    reason = "plateau"
+                    break
+                cma_stop = {k: v for k, v in st.es.stop().items() if k not in ("maxiter",)}
+                if cma_stop:
+                    reason = f"cma stop {cma_stop}"
+                    break
+        finally:
+            self.stop.uninstall()
+            if self.writer is not None:
+                self.writer.close()
+            self.evaluator.close()
+        # every stop leaves the state at the last completed generation as a checkpoint
+        ck = save_checkpoint(self.run_paths, snapshot, snap_gen, int(cfg["keep_checkpoints"]))
+        self._save_best()
+        wall = time.perf_counter() - t_start
+        best = f"best fitness {100 * st.best_fitness:.2f} % (generation {st.best_generation})"
+        if reason == "interrupted":
+            what = self.stop.signal_name or "interrupt"
+            self.log(f"[cmaes] {what}: stopped after {snap_gen} generations; checkpoint "
+                     f"{ck} saved; {best}; continue with: python train.py --resume {self.run_paths.root}")
+            return EXIT_INTERRUPTED
+        self.log(f"[cmaes] {reason}: {st.generation} generations, {wall:.0f} s in this run ({st.wall_s:.0f} s of "
+                 f"evaluation in all), {st.env_steps} env steps; {best}; policy "
+                 f"{self.run_paths.root / RUN_POLICY_FILE}")
+        return 0
+
+
