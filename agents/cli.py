@@ -16,8 +16,8 @@ from pathlib import Path
 from agents.config import ALGOS, add_kv_option
 from agents.direct.config import ALGO as CMAES_ALGO
 from agents.direct.config import BACKENDS
-from agents.envs import VEC_ENV_KINDS
 from agents.rundir import RunPaths, command_line
+from agents.sb3.envs import VEC_ENV_KINDS
 from drill_env import ENV_ID
 from drill_env.cli import CLIError, OneLineErrorParser, guarded_main, print_error
 

@@ -11,10 +11,11 @@ from typing import Any
 
 import numpy as np
 
-from agents.config import ALGOS, algo_class, read_config
+from agents.config import ALGOS, read_config
 from agents.envs import agent_env_kwargs
 from agents.predictor import SB3OnRaw, stats_normalizer
 from agents.rundir import CKPT_RE, RunPaths, checkpoint_paths, latest_checkpoint, read_meta
+from agents.sb3.hyperparams import algo_class
 from drill_env.cli import CLIError
 
 
@@ -207,7 +208,7 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
     elif cfg.get("normalize") and meta is None:
         raise CLIError(f"{model_path}: trained with VecNormalize but its statistics file is missing")
     label = name or (path.name.removesuffix(".zip") if path.is_file() else path.name)
-    from agents.envs import history_lags
+    from agents.sb3.envs import history_lags
 
     try:
         lags = history_lags(cfg)

@@ -61,8 +61,9 @@ def time_learn(algo: str, steps: int, control_dt: float, vec_env: str = "native"
     import torch
     from stable_baselines3 import PPO, SAC
 
-    from agents.config import algo_kwargs, default_hyperparams_path, load_hyperparams
-    from agents.envs import make_training_env
+    from agents.config import default_hyperparams_path, load_hyperparams
+    from agents.sb3.envs import make_training_env
+    from agents.sb3.hyperparams import algo_kwargs
 
     torch.set_num_threads(1)
     sec = load_hyperparams(default_hyperparams_path(algo))

@@ -256,7 +256,7 @@ def test_env_kwargs_wob_wins_over_yaml_randomize(tmp_path):
     # ppo.yml randomizes wob_kn and rpm: the explicit WOB drops only the WOB range
     assert env_kwargs["wob_kn"] == 140 and env_kwargs["randomize"] == {"rpm": [80, 120]}
     # the envs really ran at 140 kN: the training env of the config
-    from agents.envs import make_training_env
+    from agents.sb3.envs import make_training_env
 
     venv = make_training_env(yaml.safe_load((run / "config.yml").read_text()))
     venv.reset()

@@ -49,9 +49,6 @@ from typing import Any
 from agents.config import (
     ALGOS,
     CONFIG_KEYS,
-    algo_class,
-    algo_kwargs,
-    check_hyperparameters,
     check_run_config,
     check_seed,
     default_hyperparams_path,
@@ -59,13 +56,6 @@ from agents.config import (
     parse_kv,
     read_config,
     write_config,
-)
-from agents.envs import (
-    history_lags,
-    make_eval_env,
-    make_eval_vector_env,
-    make_training_env,
-    resolve_vec_env,
 )
 from agents.loading import quiet_load
 from agents.rundir import (
@@ -78,6 +68,14 @@ from agents.rundir import (
     stamp,
     write_timing,
 )
+from agents.sb3.envs import (
+    history_lags,
+    make_eval_env,
+    make_eval_vector_env,
+    make_training_env,
+    resolve_vec_env,
+)
+from agents.sb3.hyperparams import algo_class, algo_kwargs, check_hyperparameters
 from drill_env.cli import EXIT_FAILED, EXIT_INTERRUPTED, CLIError, print_error
 from drill_env.files import check_output_dir, display_path
 
