@@ -29,9 +29,11 @@ ROOT = Path(__file__).resolve().parents[1]
 
 #: The tests a mutant must get past: every fast physics, metrics, env and baseline check.
 DEFAULT_TESTS = (
-    "tests/test_fe.py tests/test_energy.py tests/test_metrics.py tests/test_params.py tests/test_actuators.py "
-    "tests/test_fast_vs_reference.py tests/test_env.py tests/test_env_fuzz.py tests/test_baselines.py "
-    "tests/test_independent_physics.py tests/test_vector_env.py tests/test_obs_spec.py tests/test_rig_env.py "
+    "tests/drill_env/test_fe.py tests/drill_env/test_energy.py tests/drill_env/test_metrics.py "
+    "tests/drill_env/test_params.py tests/drill_env/test_actuators.py tests/drill_env/test_fast_vs_reference.py "
+    "tests/drill_env/test_env.py tests/drill_env/test_env_fuzz.py tests/baselines/test_baselines.py "
+    "tests/drill_env/test_independent_physics.py tests/drill_env/test_vector_env.py tests/drill_env/test_obs_spec.py "
+    "tests/drill_env/test_rig_env.py "
     "-m 'not slow' -x -q -p no:cacheprovider "
     "-p no:xdist"
 )

@@ -19,7 +19,7 @@ from drill_env.metrics import METRIC_NAMES
 from drill_env.params import Controller, Scenario
 from drill_env.simulate import simulate_metrics
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 try:
     from drill_env.paper import PAPER_CASES

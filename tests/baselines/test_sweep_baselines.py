@@ -15,7 +15,7 @@ from baselines import SoftSpeedPolicy, ZTorquePolicy
 from baselines.sweep import GainRange, SweepConfig, csv_columns, main, read_csv
 from drill_env.rollout import run_episodes
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def test_ztorque_sweep_files_and_points_equal_vector_env_episodes(tmp_path, capsys):

@@ -19,7 +19,7 @@ from evaluation.scoreboard.runs import rig_randomize
 from evaluation.scoreboard.stats import interval
 from tests.conftest import one_line
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 CMAES = ROOT / "agents" / "pretrained" / "cmaes_v0"
 QUICK_T_END = 10.0
 

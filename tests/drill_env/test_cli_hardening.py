@@ -18,7 +18,7 @@ from drill_env import paper_cases as demo
 from drill_env import simulate as sim
 from drill_env.params import LIMITS
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 SIM = "python -m drill_env.simulate"
 
 

@@ -16,7 +16,7 @@ import baselines.sweep.execute as sweep_execute
 from baselines.sweep import FIG_CONSTANT, FIG_DYNAMIC, main, read_csv
 from drill_env.metrics import METRIC_NAMES
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: 2 panels x 3 x 3 = 18 points of 10 s in chunks of 2: nine chunks.
 SMALL = ["--wob-kn", "100", "--kw", "1.2", "--kp", "400:800:3", "--ki", "50:250:3", "--t-end", "10", "--chunk", "2",
          "--no-progress"]

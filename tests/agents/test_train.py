@@ -19,7 +19,7 @@ from agents.loading import load_agent, quiet_load
 from agents.rundir import latest_checkpoint
 from drill_env.cli import CLIError
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 #: A 2 s episode at a 0.1 s tick (20 ticks) and tiny networks: seconds, not minutes.
 TINY_ENV = ["control_dt=0.1", "t_end=2"]

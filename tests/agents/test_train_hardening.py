@@ -20,7 +20,7 @@ from conftest import one_line
 from agents import cli as train
 from agents.rundir import checkpoints, latest_checkpoint, read_meta
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 TINY_ENV = ["control_dt=0.1", "t_end=2"]
 TINY = {
     "sac": ["learning_starts=50", "batch_size=16", "buffer_size=1000", "policy_kwargs={net_arch: [8]}"],

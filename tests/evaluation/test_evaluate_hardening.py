@@ -19,7 +19,7 @@ from conftest import one_line
 
 import evaluation.cli as evaluate
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def cli(*args, timeout=240) -> subprocess.CompletedProcess:

@@ -177,7 +177,7 @@ def test_actuator_lags_tick_by_tick(torque_tau, torque_slew):
         assert abs(state[0, 2 * n - 1] - y[2 * n - 1]) < 0.02, f"bit speed, tick {k}"
         assert abs(state[0, n] - y[n]) < 0.01, f"table speed, tick {k}"
         # the reference's own error at rtol 1e-5 across the slew-limit kink is a few N m (the kernel's lag
-        # is exact: tests/test_actuators.py); 1e-3 of the command range
+        # is exact: tests/drill_env/test_actuators.py); 1e-3 of the command range
         assert state[0, kernel.i_torque_applied(n)] == pytest.approx(y[kernel.i_torque_applied(n)], abs=15.0)
         assert state[0, kernel.i_wob_applied(n)] == pytest.approx(y[kernel.i_wob_applied(n)], abs=40.0)
     assert status[0] == 0

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from evaluation.time_to_beat import Progress, best_ratio, first_beat, read_progress
-from tests.test_cmaes import tiny_run
+from tests.agents.test_cmaes import tiny_run
 
 TARGETS = {100.0: 0.05, 120.0: 0.06}
 

@@ -27,7 +27,7 @@ from agents.direct.trainer import TrainState, latest_checkpoint
 from agents.loading import load_agent
 from drill_env.rollout import episode_metrics, run_episode
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 #: two scenarios, 2 s episodes, 4 candidates: a generation in a fraction of a second
 TINY = ["--env-kwargs", "t_end=2", "--params", "popsize=4", "train_scenarios={wob_kn: [120, 160], rpm: [100]}"]
 SCENARIOS = ((120.0, 100.0), (160.0, 80.0))

@@ -16,7 +16,7 @@ from drill_env.metrics import METRIC_NAMES
 from drill_env.params import BitRockLaw, Controller, Scenario
 from drill_env.simulate import simulate
 
-ROOT = Path(__file__).resolve().parents[1]
+ROOT = Path(__file__).resolve().parents[2]
 
 
 def read_rows(path: Path) -> list[dict[str, str]]:
