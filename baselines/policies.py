@@ -39,7 +39,7 @@ from typing import Any
 
 import numpy as np
 
-from drill_env.observation import ANGLE_SCALE, OBS_INDEX, OMEGA_SCALE, WOB_SCALE
+from drill_env.observation import ANGLE_SCALE, OBS_INDEX, OMEGA_SCALE, WOB_SCALE, surface_batch
 from drill_env.paper import PAPER_CASES, PAPER_KW_KNS
 from drill_env.params import LIMITS, DrillString, Limit
 
@@ -52,7 +52,6 @@ _I_WOB = OBS_INDEX["wob_error"]
 _I_WREF = OBS_INDEX["omega_ref"]
 _I_WOBREF = OBS_INDEX["wob_ref"]
 _I_TIME = OBS_INDEX["time"]
-_N_SURFACE = len(OBS_INDEX)
 
 #: Delay compensation is applied where K_p h / J_t is at most this (see the module docstring).
 COMPENSATION_MAX_KPH_JT = 1.0
@@ -178,12 +177,7 @@ class SurfacePolicy:
         )
 
     def _batch(self, obs) -> tuple[np.ndarray, bool]:
-        x = np.asarray(obs, dtype=np.float64)
-        single = x.ndim == 1
-        x2 = x[None, :] if single else x
-        if x2.ndim != 2 or x2.shape[1] < _N_SURFACE:
-            raise ValueError(f"obs must have shape (n_obs,) or (B, n_obs) with n_obs >= {_N_SURFACE}, "
-                             f"got shape {x.shape}")
+        x2, single = surface_batch(obs, np.float64)
         for name, v in self._array_params().items():
             if v.shape[0] != x2.shape[0]:
                 raise ValueError(f"{name} holds {v.shape[0]} values (one per batch row) but obs has "

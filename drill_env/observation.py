@@ -39,6 +39,17 @@ SURFACE_HIGH = (OBS_LIMIT, OBS_LIMIT, OBS_LIMIT, OBS_LIMIT, 1.0, 1.0, 10.0, 10.0
 OBS_INDEX = {name: i for i, name in enumerate(SURFACE_NAMES)}
 
 
+def surface_batch(obs, dtype=np.float64) -> tuple[np.ndarray, bool]:
+    """``obs`` (one observation (n_obs,) or a batch (B, n_obs)) as a (B, n_obs) array of ``dtype``, and whether
+    it was one; ValueError unless it holds at least the surface channels."""
+    x = np.asarray(obs, dtype=dtype)
+    single = x.ndim == 1
+    x2 = x[None, :] if single else x
+    if x2.ndim != 2 or x2.shape[1] < N_SURFACE:
+        raise ValueError(f"obs must have shape (n_obs,) or (B, n_obs) with n_obs >= {N_SURFACE}, got shape {x.shape}")
+    return x2, single
+
+
 def obs_bounds(n_elements: int, full: bool) -> tuple[np.ndarray, np.ndarray]:
     """(low, high) of the observation: the surface channels, then with ``full`` the downhole ones."""
     lo, hi = list(SURFACE_LOW), list(SURFACE_HIGH)

@@ -80,7 +80,6 @@ _I_ERR = OBS_INDEX["angle_error"]
 _I_TQ = OBS_INDEX["table_torque"]
 _I_WREF = OBS_INDEX["omega_ref"]
 _I_WOBREF = OBS_INDEX["wob_ref"]
-_N_SURFACE = len(OBS_INDEX)
 
 
 def _tuple_of_floats(name: str, v: Any) -> tuple[float, ...]:

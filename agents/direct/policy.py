@@ -10,7 +10,8 @@ from typing import Any
 
 import numpy as np
 
-from agents.direct.features import _N_SURFACE, FORMAT, History, PolicyConfig, act, new_history
+from agents.direct.features import FORMAT, History, PolicyConfig, act, new_history
+from drill_env.observation import surface_batch
 from drill_env.params import DrillString
 
 # --------------------------------------------------------------------------------------------------
@@ -54,12 +55,7 @@ class DirectPolicy:
         self._history = None
 
     def predict(self, obs, state=None, episode_start=None, deterministic: bool = True):
-        x = np.asarray(obs, dtype=np.float32)
-        single = x.ndim == 1
-        x2 = x[None, :] if single else x
-        if x2.ndim != 2 or x2.shape[1] < _N_SURFACE:
-            raise ValueError(f"obs must have shape (n_obs,) or (B, n_obs) with n_obs >= {_N_SURFACE}, "
-                             f"got shape {x.shape}")
+        x2, single = surface_batch(obs, np.float32)
         hist = state if isinstance(state, History) else self._history
         if hist is None or hist.n != x2.shape[0]:
             hist = new_history(self.config, x2.shape[0])

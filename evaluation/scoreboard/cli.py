@@ -13,7 +13,7 @@ from typing import Any
 
 from drill_env import ENV_ID, RIG_ENV_ID
 from drill_env.cli import CLIError, OneLineErrorParser, guarded_main
-from drill_env.files import atomic_outputs, check_output_dir, json_safe
+from drill_env.files import atomic_outputs, check_output_dir, display_path, json_safe
 from evaluation.plan import BASELINES, PolicySpec, check_plan, resolve_policies
 
 from . import board as B
@@ -82,14 +82,6 @@ def build_parser(prog: str = PROG) -> OneLineErrorParser:
     return p
 
 
-def _shown(p: Path) -> str:
-    """A path as the report shows it: relative to the working folder when inside it."""
-    try:
-        return str(Path(p).resolve().relative_to(Path.cwd().resolve()))
-    except ValueError:
-        return str(p)
-
-
 def check_args(args) -> dict[str, Any]:
     """The run's settings from the command line; CLIError (one line naming what is allowed) on bad input."""
     n = args.rig_episodes if args.rig_episodes is not None else (QUICK_RIG_EPISODES if args.quick
@@ -117,7 +109,7 @@ def check_args(args) -> dict[str, Any]:
 
 def policy_entry(spec: PolicySpec, info, designs: dict[str, dict]) -> dict[str, Any]:
     if spec.kind == "agent":
-        return {"name": spec.name, "kind": "agent", "algo": spec.agent.algo, "path": _shown(info.path),
+        return {"name": spec.name, "kind": "agent", "algo": spec.agent.algo, "path": display_path(info.path),
                 "trained_on": info.trained_on, "warm_started": info.warm_started,
                 "label_v0": info.label(ENV_ID), "label_rig": info.label(RIG_ENV_ID)}
     return {"name": spec.name, "kind": "baseline", "algo": "classical", "path": None, "trained_on": None,
@@ -145,12 +137,12 @@ def load_seed_specs(folder: Path, used: set[str], device: str, plan, progress):
         info = agent_info(r.path)
         t = r.timing or {}
         records.append({"algo": r.algo, "seed": r.seed, "folder": r.path.name, "name": spec.name,
-                        "path": _shown(r.path), "trained_on": info.trained_on, "warm_started": info.warm_started,
+                        "path": display_path(r.path), "trained_on": info.trained_on, "warm_started": info.warm_started,
                         "wall_s": _num(t.get("wall_s")), "env_steps": _int(t.get("env_steps")),
                         "model": _model_file(spec.agent.path, r.path)})
         specs.append(spec)
     if runs and not specs:
-        message = f"no usable training-seed run in {_shown(folder)} ({len(runs)} folder(s), none loadable)"
+        message = f"no usable training-seed run in {display_path(folder)} ({len(runs)} folder(s), none loadable)"
     return specs, records, unusable, message
 
 
@@ -159,7 +151,7 @@ def _model_file(model: Path, run: Path) -> str:
     try:
         return str(Path(model).resolve().relative_to(Path(run).resolve()))
     except ValueError:
-        return _shown(model)
+        return display_path(model)
 
 
 def _num(v):
@@ -220,7 +212,7 @@ def run(args) -> int:
                 "randomized": B.randomized_section(rows_r, [sp.name for sp in specs], kinds, list(WOBS), reps)},
     }
     v0_best = {b["wob_kn"]: b["J"] for b in board["v0"]["best_baseline"]}
-    board["seeds"] = B.seed_section(rows_c, seed_records, unusable, v0_best, list(WOBS), reps, _shown(seed_dir),
+    board["seeds"] = B.seed_section(rows_c, seed_records, unusable, v0_best, list(WOBS), reps, display_path(seed_dir),
                                     seed_message)
     board["headline"] = B.headline(board)
     board["wall_s"] = time.perf_counter() - t0
