@@ -244,6 +244,5 @@ def write_outputs(out: Path, board, plots: bool, curves_a, curves_n, csv_section
 def main(argv: list[str] | None = None, prog: str = PROG) -> int:
     args = build_parser(prog).parse_args(argv)
     given = sys.argv[1:] if argv is None else list(argv)
-    args.command = shlex.join([*shlex.split(f"python {prog}" if prog != PROG else "python -m evaluation.scoreboard"),
-                               *given])
+    args.command = shlex.join([*shlex.split(prog if prog.startswith("python ") else f"python {prog}"), *given])
     return guarded_main(prog, run, args, interrupted="interrupted; nothing written")
