@@ -48,3 +48,20 @@ def one_line(err: str) -> str:
     lines = [ln for ln in err.strip().splitlines() if ln.strip()]
     assert len(lines) == 1 and "Traceback" not in err, err
     return lines[0]
+
+
+def run_main(main, *args):
+    """``main(list(args))`` in this process, as a subprocess run would report it: (returncode, stdout, stderr)
+    of the command line (argparse's SystemExit becomes the return code). For CLI contract checks that do not
+    need a process of their own (signals, exit on a fresh import)."""
+    import contextlib
+    import io
+    from types import SimpleNamespace
+
+    out, err = io.StringIO(), io.StringIO()
+    with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):
+        try:
+            rc = main([str(a) for a in args])
+        except SystemExit as exc:
+            rc = exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    return SimpleNamespace(returncode=rc, stdout=out.getvalue(), stderr=err.getvalue())

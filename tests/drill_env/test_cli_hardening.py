@@ -12,6 +12,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from conftest import run_main
 
 from drill_env import cli, files, simulate_cli
 from drill_env import paper_cases as demo
@@ -23,6 +24,10 @@ SIM = "python -m drill_env.simulate"
 
 
 def _run(*args, module="drill_env.simulate", timeout=300):
+    """The CLI's exit code and output: ``python -m drill_env.simulate``'s main in this process; another module
+    (``drill_env.demo``, the alias) in a fresh process."""
+    if module == "drill_env.simulate":
+        return run_main(simulate_cli.main, *args)
     return subprocess.run([sys.executable, "-m", module, *args], capture_output=True, text=True, cwd=ROOT,
                           timeout=timeout)
 

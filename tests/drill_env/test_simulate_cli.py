@@ -7,6 +7,7 @@ import sys
 import numpy as np
 import paper_values as P
 import pytest
+from conftest import run_main
 
 from drill_env.metrics import METRIC_NAMES
 from drill_env.params import Controller, Scenario
@@ -16,7 +17,12 @@ REQUIRED = {"J", "stick_fraction", "max_bit_rpm", "severity", "max_torque_knm", 
             "wall_s"}
 
 
-def _run(*args):
+def _run(*args, process: bool = False):
+    """``python -m drill_env.simulate ARGS``: in a fresh process with ``process``, else its main in this one."""
+    if not process:
+        from drill_env.simulate_cli import main
+
+        return run_main(main, *args)
     return subprocess.run([sys.executable, "-m", "drill_env.simulate", *args], capture_output=True, text=True,
                           timeout=300)
 
@@ -31,7 +37,7 @@ def test_json_output_is_simulate_and_reproduces_table3_at_120_kn(tmp_path):
     paper's 9.9 % within 12 % relative (our 10.1 %: the paper integrates the literal stick band with ode45)."""
     png = tmp_path / "fig6.png"
     p = _run("--wob-kn", "120", "--rpm", "100", "--kp", "675", "--ki", "175", "--t-end", "100", "--json",
-             "--plot", str(png))
+             "--plot", str(png), process=True)  # the -m entry point, in a fresh process
     assert p.returncode == 0, p.stderr
     out = json.loads(p.stdout.strip().splitlines()[-1])
     assert REQUIRED <= set(out)
