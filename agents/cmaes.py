@@ -2,4 +2,4 @@
 :mod:`~agents.direct.evaluator`, :mod:`~agents.direct.trainer`, :mod:`~agents.direct.algorithm`,
 :mod:`~agents.direct.cli`), kept so that checkpoints pickled before the move still load."""
 
-from agents.direct.trainer import SeededRandn, TrainState  # noqa: F401
+from agents.direct.checkpoints import SeededRandn, TrainState  # noqa: F401

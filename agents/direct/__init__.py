@@ -7,7 +7,8 @@ feature map, and CMA-ES over their parameters on the native vector env (``train.
   observations) and its JSON policy file
 - :mod:`agents.direct.config`: the CMA-ES trainer's settings and their checks
 - :mod:`agents.direct.evaluator`: a population's batched evaluation (and on Ray), and its single-env reference
-- :mod:`agents.direct.trainer`: checkpoints and the generation loop
+- :mod:`agents.direct.checkpoints`: the state a generation boundary needs (pickled) and its files
+- :mod:`agents.direct.trainer`: the generation loop
 - :mod:`agents.direct.algorithm`: :class:`~agents.direct.algorithm.CMAES` with ``learn`` / ``predict`` /
   ``save`` / ``load``
 - :mod:`agents.direct.cli`: ``train.py --algo cmaes``

@@ -7,9 +7,10 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import write_config
+from agents.direct.checkpoints import TrainState, latest_checkpoint
 from agents.direct.config import validate
 from agents.direct.policy import DirectPolicy, load_policy_file
-from agents.direct.trainer import Trainer, TrainState, latest_checkpoint
+from agents.direct.trainer import Trainer
 from agents.rundir import RunPaths
 
 

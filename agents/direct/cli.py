@@ -11,8 +11,8 @@ from agents.config import (
     read_config,
 )
 from agents.direct.algorithm import CMAES
+from agents.direct.checkpoints import TrainState, latest_checkpoint
 from agents.direct.config import ALGO, resolve_config, validate
-from agents.direct.trainer import TrainState, latest_checkpoint
 from agents.rundir import RunPaths
 from drill_env.cli import CLIError
 

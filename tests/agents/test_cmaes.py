@@ -20,10 +20,10 @@ import pytest
 
 import drill_env  # noqa: F401
 from agents import cli as train
+from agents.direct.checkpoints import TrainState, latest_checkpoint
 from agents.direct.evaluator import BatchEvaluator, EvalSpec, episode_j
 from agents.direct.features import PolicyConfig, initial_params
 from agents.direct.policy import DirectPolicy
-from agents.direct.trainer import TrainState, latest_checkpoint
 from agents.loading import load_agent
 from drill_env.rollout import episode_metrics, run_episode
 
@@ -89,7 +89,7 @@ def test_fitness_J_and_rop_are_what_evaluate_reports():
 
 def test_warm_start_from_a_policy_file(tmp_path):
     """--init PATH starts the search at that policy's parameters; a policy of another config is refused."""
-    from agents.direct.trainer import start_params
+    from agents.direct.checkpoints import start_params
     from drill_env.cli import CLIError
 
     cfg = PolicyConfig()

@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
-from conftest import one_line
+from conftest import one_line, run_main
 
 from agents import cli as train
 from agents.rundir import checkpoints, latest_checkpoint, read_meta
@@ -36,11 +36,14 @@ def tiny(algo: str, run_dir: Path, timesteps: int = 200, eval_freq: int = 60, ck
     ]  # fmt: skip
 
 
-def cli(*args, timeout=240, cwd=ROOT) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, str(ROOT / "train.py"), *map(str, args)], cwd=cwd, capture_output=True, text=True,
-        timeout=timeout,
-    )  # fmt: skip
+def cli(*args, timeout=240, cwd=ROOT):
+    """``python train.py ARGS`` run from ``cwd``: its main in this process (exit code, stdout, stderr)."""
+    import contextlib
+
+    from agents.cli import main
+
+    with contextlib.chdir(cwd):
+        return run_main(main, *args)
 
 
 

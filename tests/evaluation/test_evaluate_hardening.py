@@ -15,18 +15,22 @@ from urllib.parse import unquote
 
 import numpy as np
 import pytest
-from conftest import one_line
+from conftest import one_line, run_main
 
 import evaluation.cli as evaluate
 
 ROOT = Path(__file__).resolve().parents[2]
 
 
-def cli(*args, timeout=240) -> subprocess.CompletedProcess:
-    return subprocess.run(
-        [sys.executable, str(ROOT / "evaluate.py"), *map(str, args)], cwd=ROOT, capture_output=True, text=True,
-        timeout=timeout,
-    )  # fmt: skip
+def cli(*args, timeout=240):
+    """``python evaluate.py ARGS`` run from the repository root: its main in this process (exit code, stdout,
+    stderr)."""
+    import contextlib
+
+    from evaluation.cli import main
+
+    with contextlib.chdir(ROOT):
+        return run_main(main, *args)
 
 
 
