@@ -154,11 +154,17 @@ def checkpoint_paths(ckpt_dir: Path, steps: int) -> Checkpoint:
     return Checkpoint(steps, ckpt_dir / f"{CKPT_PREFIX}_{steps}_steps.zip", rb, vn)
 
 
+def numbered_files(folder: Path, pattern: re.Pattern) -> list[tuple[int, Path]]:
+    """(number, file) of each file in ``folder`` whose name ``pattern`` matches (its group 1 the number, e.g.
+    steps or generations), highest number first; none when there is no such folder."""
+    if not folder.is_dir():
+        return []
+    return sorted(((int(m.group(1)), p) for p in folder.iterdir() if (m := pattern.match(p.name))), reverse=True)
+
+
 def checkpoints(ckpt_dir: Path) -> list[Checkpoint]:
     """The checkpoints in ``ckpt_dir``, newest (most steps) first."""
-    if not ckpt_dir.is_dir():
-        return []
-    steps = sorted({int(m.group(1)) for p in ckpt_dir.iterdir() if (m := CKPT_RE.match(p.name))}, reverse=True)
+    steps = sorted({n for n, _ in numbered_files(ckpt_dir, CKPT_RE)}, reverse=True)
     out = []
     for n in steps:
         c = checkpoint_paths(ckpt_dir, n)

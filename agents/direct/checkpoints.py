@@ -19,7 +19,7 @@ from agents.direct.config import (
 )
 from agents.direct.features import INITS, PolicyConfig, initial_params
 from agents.direct.policy import load_policy_file
-from agents.rundir import RunPaths
+from agents.rundir import RunPaths, numbered_files
 from drill_env.cli import CLIError
 from drill_env.files import atomic_output
 
@@ -56,10 +56,9 @@ def checkpoint_path(run: RunPaths, generation: int) -> Path:
 
 
 def latest_checkpoint(ckpt_dir: Path) -> Path | None:
-    if not ckpt_dir.is_dir():
-        return None
-    gens = [(int(m.group(1)), p) for p in ckpt_dir.iterdir() if (m := CKPT_RE.match(p.name))]
-    return max(gens)[1] if gens else None
+    """The checkpoint file of the most generations in ``ckpt_dir`` (None if there is none)."""
+    found = numbered_files(ckpt_dir, CKPT_RE)
+    return found[0][1] if found else None
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
@@ -106,9 +105,8 @@ def save_checkpoint(run: RunPaths, snapshot: bytes, generation: int, keep: int) 
     run.checkpoints.mkdir(parents=True, exist_ok=True)
     path = checkpoint_path(run, generation)
     _atomic_write(path, snapshot)
-    gens = sorted(int(m.group(1)) for p in run.checkpoints.iterdir() if (m := CKPT_RE.match(p.name)))
-    for g in gens[:-keep]:
-        checkpoint_path(run, g).unlink(missing_ok=True)
+    for _, old in numbered_files(run.checkpoints, CKPT_RE)[keep:]:  # all but the newest ``keep``
+        old.unlink(missing_ok=True)
     return path
 
 
