@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from agents import scoreboard
+from evaluation import scoreboard
 from evaluation.scoreboard.discover import agent_info, seed_runs
 from evaluation.scoreboard.runs import rig_randomize
 from evaluation.scoreboard.stats import interval
