@@ -14,7 +14,8 @@ targets ``omega_ref`` / ``wob_ref`` (after any randomization; on a vector env al
 
 **A failed episode** (terminated: the state went non-finite) keeps its finite samples, and its J counts the
 rest of the horizon as a bit standing still (deviation 1), as the env's failure reward does; an episode with
-fewer than two finite samples has J = 1 and no other metric (NaN). CMA-ES's batched population evaluator
+fewer than two finite samples has J = 1 and no other metric (NaN); the split of J (``SPLIT_NAMES``) of a
+failed episode is NaN (the split of its finite part would not add up to its J). CMA-ES's batched population evaluator
 (:class:`agents.direct.evaluator.BatchEvaluator`) accumulates J on the fly instead and is tested against this loop.
 """
 
@@ -25,7 +26,7 @@ from typing import Any
 
 import numpy as np
 
-from drill_env.metrics import METRIC_NAMES, compute
+from drill_env.metrics import METRIC_NAMES, SPLIT_NAMES, compute
 
 #: Trajectory channels an episode records for :func:`drill_env.metrics.compute` (info keys of the env).
 TRAJ_KEYS = ("t", "omega_bit", "omega_table", "torque_table", "wob", "stuck")
@@ -151,6 +152,8 @@ def episode_metrics(traj: dict[str, np.ndarray], omega_ref: float | None = None,
         n_ticks = traj.get("n_ticks", t.size - 1)
         horizon = n_ticks * (t[1] - t[0])
         out["J"] = (out["J"] * (t[-1] - t[0]) + (horizon - (t[-1] - t[0]))) / horizon
+        for name in SPLIT_NAMES:  # the split of the finite part would not add up to the J above
+            out[name] = float("nan")
     return out
 
 
