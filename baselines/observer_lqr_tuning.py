@@ -92,24 +92,18 @@ def episode_j(env_kwargs: dict[str, Any], knobs: dict[str, np.ndarray], seed: in
     import gymnasium as gym
 
     import drill_env  # noqa: F401  (registers the ids)
+    from drill_env.rollout import run_episodes_vec
 
     n = len(next(iter(knobs.values())))
     venv = gym.make_vec("DrillString-v0", num_envs=n, **env_kwargs)
     try:
         pol = ObserverLQRPolicy.for_env(venv, **knobs)
-        obs, _ = venv.reset(seed=[int(seed)] * n)
-        total = np.zeros(n)
-        done = np.zeros(n, dtype=bool)
-        start = np.ones(n, dtype=bool)
+        trajs = run_episodes_vec(venv, pol, [int(seed)] * n, step_keys=("reward_deviation",))
         ticks = venv.unwrapped.config.n_ticks
-        while not done.all():
-            act, _ = pol.predict(obs, episode_start=start)
-            start[:] = False
-            obs, _, term, trunc, info = venv.step(act)
-            total += np.where(done, 0.0, -np.asarray(info["reward_deviation"], dtype=float))
-            done |= np.asarray(term) | np.asarray(trunc)
     finally:
         venv.close()
+    # the deviations summed tick by tick, in order (np.cumsum is sequential)
+    total = np.array([np.cumsum(-tr["reward_deviation"])[-1] for tr in trajs])
     return total / ticks
 
 

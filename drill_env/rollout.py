@@ -85,10 +85,11 @@ def run_episode(env, policy, seed: int | None = None, deterministic: bool = True
 
 
 def run_episodes_vec(venv, policy, seeds: list[int], deterministic: bool = True,
-                     options: dict | None = None) -> list[dict[str, np.ndarray]]:
+                     options: dict | None = None, step_keys: tuple[str, ...] = ()) -> list[dict[str, np.ndarray]]:
     """Episodes of ``policy`` on a Gymnasium vector env, up to ``venv.num_envs`` at a time: one trajectory per
     seed, as :func:`run_episode` records it on a single env (sub-env i of a batch is reset with its seed; the
-    episodes of a batch run side by side; a sub-env is recorded until its episode ends)."""
+    episodes of a batch run side by side; a sub-env is recorded until its episode ends). ``step_keys``: more
+    info channels recorded at every step."""
     n = venv.num_envs
     u = getattr(venv, "unwrapped", venv)
     n_ticks = _n_ticks(venv)
@@ -98,7 +99,7 @@ def run_episodes_vec(venv, policy, seeds: list[int], deterministic: bool = True,
         k = len(batch)
         obs, info = venv.reset(seed=batch + [None] * (n - k), options=options)
         refs = [np.asarray(getattr(u, name, np.full(n, np.nan)), dtype=float) for name in ("omega_ref", "wob_ref")]
-        rows = [{key: [info[key][i]] for key in TRAJ_KEYS} for i in range(k)]
+        rows = [{key: [info[key][i]] for key in TRAJ_KEYS} | {key: [] for key in step_keys} for i in range(k)]
         drawn = [{key: float(info[key][i]) for key in DRAWN_INFO if key in info} for i in range(k)]
         rewards: list[list[float]] = [[] for _ in range(k)]
         ended = np.zeros(n, dtype=bool)
@@ -112,7 +113,7 @@ def run_episodes_vec(venv, policy, seeds: list[int], deterministic: bool = True,
             obs, reward, terminated, truncated, info = venv.step(np.asarray(action).reshape(n, -1))
             for i in np.flatnonzero(~ended[:k]):
                 rewards[i].append(float(reward[i]))
-                for key in TRAJ_KEYS:
+                for key in TRAJ_KEYS + tuple(step_keys):
                     rows[i][key].append(info[key][i])
                 if terminated[i] or truncated[i]:
                     ended[i] = True
