@@ -126,7 +126,7 @@ def write_timing(run: RunPaths, algo: str, seed: int, wall_s: float, env_steps: 
     ``add`` the numbers are added to those already in the file (a resumed SB3 run)."""
     import json
 
-    from drill_env.cli import atomic_write_text
+    from drill_env.files import atomic_write_text
 
     old = read_timing(run.root) if add else None
     if old:
@@ -154,11 +154,17 @@ def checkpoint_paths(ckpt_dir: Path, steps: int) -> Checkpoint:
     return Checkpoint(steps, ckpt_dir / f"{CKPT_PREFIX}_{steps}_steps.zip", rb, vn)
 
 
+def numbered_files(folder: Path, pattern: re.Pattern) -> list[tuple[int, Path]]:
+    """(number, file) of each file in ``folder`` whose name ``pattern`` matches (its group 1 the number, e.g.
+    steps or generations), highest number first; none when there is no such folder."""
+    if not folder.is_dir():
+        return []
+    return sorted(((int(m.group(1)), p) for p in folder.iterdir() if (m := pattern.match(p.name))), reverse=True)
+
+
 def checkpoints(ckpt_dir: Path) -> list[Checkpoint]:
     """The checkpoints in ``ckpt_dir``, newest (most steps) first."""
-    if not ckpt_dir.is_dir():
-        return []
-    steps = sorted({int(m.group(1)) for p in ckpt_dir.iterdir() if (m := CKPT_RE.match(p.name))}, reverse=True)
+    steps = sorted({n for n, _ in numbered_files(ckpt_dir, CKPT_RE)}, reverse=True)
     out = []
     for n in steps:
         c = checkpoint_paths(ckpt_dir, n)
@@ -226,7 +232,7 @@ def save_model(model, model_path: Path, vecnormalize_path: Path) -> Path | None:
     """Save ``model`` (stamped with its current normalization, :func:`stamp`) and, when it trains behind
     VecNormalize, its statistics; the statistics' path or None. Each file is written under a temporary
     name and renamed, so that a kill mid-save never leaves a truncated model or statistics file."""
-    from drill_env.cli import atomic_output
+    from drill_env.files import atomic_output
 
     stamp(model)
     with atomic_output(model_path) as tmp:
@@ -242,7 +248,7 @@ def save_model(model, model_path: Path, vecnormalize_path: Path) -> Path | None:
 def save_checkpoint(model, ckpt_dir: Path) -> Checkpoint:
     """Save model, replay buffer (off-policy) and VecNormalize stats under CheckpointCallback's names."""
     ckpt_dir.mkdir(parents=True, exist_ok=True)
-    from drill_env.cli import atomic_output
+    from drill_env.files import atomic_output
 
     c = checkpoint_paths(ckpt_dir, int(model.num_timesteps))
     rb = None

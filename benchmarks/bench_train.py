@@ -5,8 +5,8 @@ algorithm's runs first beat the best classical baseline at all four paper WOBs.
     python benchmarks/bench_train.py [--steps 8000] [--control-dt 0.1] [--repeats 2]
     python benchmarks/bench_train.py --time-to-beat runs/scoreboard/*_seed* [--bare-rows 216]
 
-**Time to beat** (:mod:`agents.time_to_beat`): the targets are the lowest J of the classical baselines (paper,
-tuned, industrial) at 100 / 120 / 140 / 160 kN, 100 rpm, computed here through ``agents.evaluation``; each run
+**Time to beat** (:mod:`evaluation.time_to_beat`): the targets are the lowest J of the classical baselines (paper,
+tuned, industrial) at 100 / 120 / 140 / 160 kN, 100 rpm, computed here through ``evaluation.plan``; each run
 folder's own per-evaluation record (SB3: ``eval_progress.csv``, every ``eval_freq`` steps; cmaes:
 ``progress.csv``, every generation) gives the first point at which J is below the target at every WOB, its
 training wall time (evaluations included) and env steps. For direct-search runs it also prints generations per
@@ -16,7 +16,7 @@ in the same invocation (``--bare-rows``, default 216 = (17 + 1) candidates x 12 
 For each algorithm, with the shipped hyperparameters (agents/hyperparams/<algo>.yml; SAC at its n_envs,
 PPO at its n_envs), one ``learn()`` run is timed on each VecEnv -- ``dummy`` (SB3's DummyVecEnv of
 ``gymnasium.make`` envs, each in a Monitor: what train.py used to do) and ``native`` (the env's
-``DrillStringVectorEnv`` behind :class:`agents.vec_adapter.GymnasiumVecEnv`, what train.py does now), both
+``DrillStringVectorEnv`` behind :class:`agents.sb3.vec_adapter.GymnasiumVecEnv`, what train.py does now), both
 behind VecNormalize, same seeds -- and the ratio of their env-steps/s is printed. Inside each run:
 
 * **env**: time in the VecEnv's ``step`` (the simulator, Monitor and VecNormalize included);
@@ -61,8 +61,9 @@ def time_learn(algo: str, steps: int, control_dt: float, vec_env: str = "native"
     import torch
     from stable_baselines3 import PPO, SAC
 
-    from agents.config import algo_kwargs, default_hyperparams_path, load_hyperparams
-    from agents.envs import make_training_env
+    from agents.config import default_hyperparams_path, load_hyperparams
+    from agents.sb3.envs import make_training_env
+    from agents.sb3.hyperparams import algo_kwargs
 
     torch.set_num_threads(1)
     sec = load_hyperparams(default_hyperparams_path(algo))
@@ -130,7 +131,7 @@ def _grad_steps(model) -> int:
 
 
 def time_to_beat(runs: list[str], bare_rows: int) -> int:
-    from agents.time_to_beat import PAPER_WOBS, best_baseline_j, best_ratio, first_beat, read_progress
+    from evaluation.time_to_beat import PAPER_WOBS, best_baseline_j, best_ratio, first_beat, read_progress
 
     best = best_baseline_j()
     targets = {w: best[w][1] for w in PAPER_WOBS}
