@@ -94,7 +94,7 @@ def _broadcast(scenarios, controllers) -> tuple[list[Scenario], list[Controller]
 
 def ctrl_row(scenario: Scenario, controller: Controller, actuators: Actuators = Actuators()) -> np.ndarray:
     """The kernel's ``ctrl`` row (columns ``kernel.C_*``) of one run, SI units."""
-    row = np.empty(kernel.N_CTRL)
+    row = np.zeros(kernel.N_CTRL)
     row[kernel.C_TORQUE_CMD] = controller.torque_cmd
     row[kernel.C_KP] = controller.kp
     row[kernel.C_KI] = controller.ki

@@ -55,16 +55,17 @@ def test_figure6_stick_slip_fast_and_reference():
 
 def _ctrl(inp: HeldInputs) -> np.ndarray:
     """The kernel's ctrl row for held inputs, column by column."""
-    row = np.empty((1, kernel.N_CTRL))
+    row = np.zeros((1, kernel.N_CTRL))  # zeros: a column left unset (a flag) must not be stale memory
     for col, value in (
         (kernel.C_TORQUE_CMD, inp.torque_cmd), (kernel.C_KP, inp.kp), (kernel.C_KI, inp.ki),
         (kernel.C_OMEGA_REF, inp.omega_ref), (kernel.C_WOB_CMD, inp.wob_cmd), (kernel.C_KW, inp.kw),
         (kernel.C_TORQUE_MIN, inp.torque_min), (kernel.C_TORQUE_MAX, inp.torque_max),
         (kernel.C_TORQUE_TAU, inp.torque_tau), (kernel.C_TORQUE_SLEW, inp.torque_slew),
         (kernel.C_WOB_TAU, inp.wob_tau), (kernel.C_WOB_SLEW, inp.wob_slew), (kernel.C_WOB_MAX, inp.wob_max),
+        (kernel.C_ANTI_REVERSE, float(inp.anti_reverse)),
     ):
         row[0, col] = value
-    return row
+    return kernel.set_actuator_flags(row)
 
 
 @pytest.mark.parametrize("use_fit", [False, True])
