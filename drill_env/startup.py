@@ -51,6 +51,7 @@ import numpy as np
 from . import kernel
 from .fe import assemble
 from .params import RAD_S_TO_RPM, Actuators, Controller, DrillString, Scenario
+from .rows import ctrl_row
 
 #: The start-up options of the env (``startup`` kwarg) and of :func:`drill_env.simulate.simulate`.
 STARTUPS = ("on_bottom", "off_bottom")
@@ -146,7 +147,6 @@ def procedure_ctrl(scenario: Scenario, actuators: Actuators, torque_max: float, 
     """The kernel ``ctrl`` row of the procedure's set-down (WOB command WOB_ref; the spin-up sets it to 0):
     the speed loop (eq. 3, T_cmd = 0, torque within +-``torque_max``), the actuators with the WOB slew at
     min(its own, the drawworks' rate)."""
-    from .simulate import ctrl_row
 
     slew = min(actuators.wob_slew_kn_s, SETDOWN_RATE_KN_S)
     tmin = -torque_max if BRAKING else 0.0
