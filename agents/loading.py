@@ -15,6 +15,7 @@ from agents.config import ALGOS, read_config
 from agents.envs import agent_env_kwargs
 from agents.predictor import SB3OnRaw, stats_normalizer
 from agents.rundir import CKPT_RE, RunPaths, checkpoint_paths, latest_checkpoint, read_meta
+from agents.rundir import first_line as _first_line
 from agents.sb3.hyperparams import algo_class
 from drill_env.cli import CLIError
 
@@ -70,7 +71,7 @@ def resolve_model_files(path: Path) -> tuple[Path, Path | None, Path | None]:
         if found is None:
             ck = latest_checkpoint(run.checkpoints)
             if ck is None:
-                raise CLIError(f"no model in {str(path)!r} (expected best_model.zip, model.zip or checkpoints/)")
+                raise CLIError(f"no model in {str(path)!r} ({_missing_model(run)})")
             found = ck.model, ck.vecnormalize
         model, vn = found
         cfg = run.config
@@ -90,6 +91,23 @@ def resolve_model_files(path: Path) -> tuple[Path, Path | None, Path | None]:
         if not cfg.is_file() and path.parent.name == "checkpoints":
             cfg = RunPaths(path.parent.parent).config
     return model, (vn if vn is not None and vn.is_file() else None), (cfg if cfg.is_file() else None)
+
+
+def _missing_model(run: RunPaths) -> str:
+    """What a run folder without a usable model lacks, in its own terms (a cmaes run: its policy file)."""
+    algo = ""
+    if run.config.is_file():
+        try:
+            algo = str(read_config(run.config).get("algo", ""))
+        except CLIError:
+            algo = ""
+    if any(run.checkpoints.glob("cma_gen_*.pkl")):
+        return "a cmaes run whose best_policy.json is missing, though checkpoints/ holds generation checkpoints"
+    if algo == "cmaes":
+        return "a cmaes run with no best_policy.json yet: no generation has completed"
+    if run.checkpoints.is_dir():
+        return "no best_model.zip or model.zip, and checkpoints/ holds no ckpt_<N>_steps.zip yet"
+    return "expected best_model.zip, model.zip or checkpoints/"
 
 
 def read_zoo_yaml(path: Path) -> dict[str, Any]:
@@ -193,8 +211,12 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
     obs_rms, clip_obs, eps = None, 10.0, 1e-8
     if meta is not None and meta.get("obs_rms"):
         rms = meta["obs_rms"]
-        obs_rms = _Stats(np.asarray(rms["mean"], dtype=np.float64), np.asarray(rms["var"], dtype=np.float64))
-        clip_obs, eps = float(rms["clip_obs"]), float(rms["epsilon"])
+        try:
+            obs_rms = _Stats(np.asarray(rms["mean"], dtype=np.float64), np.asarray(rms["var"], dtype=np.float64))
+            clip_obs, eps = float(rms["clip_obs"]), float(rms["epsilon"])
+        except (KeyError, TypeError, ValueError) as exc:
+            raise CLIError(f"{model_path}: corrupt stored observation normalization ({_first_line(exc)})") from None
+        _check_stats(model_path, "stored observation normalization", obs_rms, clip_obs, eps, model)
     elif vn_path is not None:
         import pickle
 
@@ -204,7 +226,11 @@ def load_agent(path: str | Path, device: str = "cpu", name: str | None = None) -
         except Exception as exc:  # noqa: BLE001
             raise CLIError(f"{vn_path}: cannot load VecNormalize statistics ({exc})") from None
         if getattr(vn, "norm_obs", False):
-            obs_rms, clip_obs, eps = vn.obs_rms, float(vn.clip_obs), float(vn.epsilon)
+            try:
+                obs_rms, clip_obs, eps = vn.obs_rms, float(vn.clip_obs), float(vn.epsilon)
+            except (AttributeError, TypeError, ValueError) as exc:
+                raise CLIError(f"{vn_path}: corrupt VecNormalize statistics ({_first_line(exc)})") from None
+            _check_stats(vn_path, "VecNormalize statistics", obs_rms, clip_obs, eps, model)
     elif cfg.get("normalize") and meta is None:
         raise CLIError(f"{model_path}: trained with VecNormalize but its statistics file is missing")
     label = name or (path.name.removesuffix(".zip") if path.is_file() else path.name)
@@ -228,6 +254,27 @@ def load_direct_agent(path: str | Path, name: str | None = None) -> LoadedAgent:
     label = name or (path.stem if path.is_file() else path.name)
     return LoadedAgent(label, policy, policy.config.interface(), "cmaes", policy_file(path), "policy file",
                        policy=policy)
+
+
+def _check_stats(path: Path, what: str, rms, clip_obs: float, eps: float, model) -> None:
+    """CLIError naming ``path`` unless the observation statistics fit the model's observation space (mean and
+    variance of its shape, finite, variance >= 0; clip and epsilon finite and > 0)."""
+    shape = tuple(getattr(model.observation_space, "shape", None) or ())
+    for key in ("mean", "var"):
+        try:
+            a = np.asarray(getattr(rms, key), dtype=np.float64)
+        except (AttributeError, TypeError, ValueError) as exc:
+            raise CLIError(f"{path}: corrupt {what}: {key} unreadable ({_first_line(exc)})") from None
+        if a.shape != shape:
+            raise CLIError(f"{path}: corrupt {what}: {key} has shape {a.shape}, the model's observation space "
+                           f"{shape}")
+        if not np.all(np.isfinite(a)):
+            raise CLIError(f"{path}: corrupt {what}: {key} holds NaN or infinite values")
+        if key == "var" and np.any(a < 0):
+            raise CLIError(f"{path}: corrupt {what}: negative variance")
+    for key, v in (("clip_obs", clip_obs), ("epsilon", eps)):
+        if not (np.isfinite(v) and v > 0):
+            raise CLIError(f"{path}: corrupt {what}: {key} = {v!r}; allowed: number > 0")
 
 
 @dataclass

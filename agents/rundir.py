@@ -185,6 +185,51 @@ def latest_checkpoint(ckpt_dir: Path) -> Checkpoint | None:
     return found[0] if found else None
 
 
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type's name when it has none): a one-line reason."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def set_aside(files) -> Path | None:
+    """Move the existing ``files`` (one checkpoint's) into ``unusable/`` beside them; that folder (None if
+    there was nothing to move)."""
+    files = [Path(p) for p in files if p is not None and Path(p).exists()]
+    if not files:
+        return None
+    dest = files[0].parent / "unusable"
+    dest.mkdir(exist_ok=True)
+    for p in files:
+        p.replace(dest / p.name)
+    return dest
+
+
+def newest_usable(candidates, load, files=lambda c: [c], label=str, warn=None):
+    """The one checkpoint reader of a resume: ``(candidate, load(candidate))`` for the first (newest) of
+    ``candidates`` that ``load`` reads without raising; the newer ones it could not read are then moved to
+    ``unusable/`` (:func:`set_aside` of ``files(candidate)``) with one ``warn`` line each. None when there are no
+    candidates; CLIError naming the newest failure (nothing moved) when none loads."""
+    from drill_env.cli import CLIError
+
+    problems = []
+    for c in candidates:
+        try:
+            loaded = load(c)
+        except Exception as exc:  # noqa: BLE001 -- a truncated file, a foreign pickle...: unusable
+            problems.append((c, first_line(exc)))
+            continue
+        for bad, why in problems:
+            moved = set_aside(files(bad))
+            if warn is not None:
+                warn(f"warning: checkpoint {label(bad)} is unusable ({why}); moved to {moved}; continuing from "
+                     f"{label(c)}")
+        return c, loaded
+    if problems:
+        raise CLIError(f"--resume: no usable checkpoint in {str(Path(files(problems[0][0])[0]).parent)!r} "
+                       f"(newest: {problems[0][1]})")
+    return None
+
+
 #: Attribute of a model that ``train.py`` saves, holding what is needed to use the model alone:
 #: ``{"format": 1, "config": <the run config>, "obs_rms": None | {mean, var, count, clip_obs, epsilon}}``.
 META_ATTR = "drill_env_meta"

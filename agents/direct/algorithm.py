@@ -7,7 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import write_config
-from agents.direct.checkpoints import TrainState, latest_checkpoint
+from agents.direct.checkpoints import TrainState, resume_state
 from agents.direct.config import validate
 from agents.direct.policy import DirectPolicy, load_policy_file
 from agents.direct.trainer import Trainer
@@ -38,8 +38,14 @@ class CMAES:
               command: str | None = None) -> CMAES:
         run, cfg = self.run, self.config
         if state is None and run.checkpoints.is_dir():
-            path = latest_checkpoint(run.checkpoints)
-            state = TrainState.loads(path.read_bytes()) if path is not None else None
+            state = resume_state(run.checkpoints, warn=lambda m: self.log(f"[cmaes] {m}"))
+        if state is not None and state.generation >= int(cfg["generations"]):  # nothing to do: change nothing
+            self.log(f"[cmaes] {run.root} already has {state.generation} >= {cfg['generations']} generations; "
+                     f"nothing to do")
+            self.exit_code = 0
+            if (run.root / "best_policy.json").is_file():
+                self.policy = load_policy_file(run.root)
+            return self
         trainer = Trainer(run, cfg, state, self.backend, self.ray_address, self.ray_cpus, log=self.log)
         run.root.mkdir(parents=True, exist_ok=True)
         run.checkpoints.mkdir(exist_ok=True)

@@ -19,7 +19,7 @@ from agents.direct.config import (
 )
 from agents.direct.features import INITS, PolicyConfig, initial_params
 from agents.direct.policy import load_policy_file
-from agents.rundir import RunPaths, numbered_files
+from agents.rundir import RunPaths, first_line, newest_usable, numbered_files
 from drill_env.cli import CLIError
 from drill_env.files import atomic_output
 
@@ -59,6 +59,23 @@ def latest_checkpoint(ckpt_dir: Path) -> Path | None:
     """The checkpoint file of the most generations in ``ckpt_dir`` (None if there is none)."""
     found = numbered_files(ckpt_dir, CKPT_RE)
     return found[0][1] if found else None
+
+
+def load_checkpoint_file(path: Path) -> TrainState:
+    """A checkpoint file's state; CLIError naming the file if it cannot be read."""
+    try:
+        return TrainState.loads(Path(path).read_bytes())
+    except Exception as exc:  # noqa: BLE001 -- any unpickling failure is a corrupt checkpoint for the user
+        raise CLIError(f"{Path(path).name}: cannot load the checkpoint ({first_line(exc)})") from None
+
+
+def resume_state(ckpt_dir: Path, warn=None) -> TrainState | None:
+    """The state of the newest checkpoint in ``ckpt_dir`` that loads (:func:`agents.rundir.newest_usable`:
+    newer unusable ones moved to ``unusable/`` with a warning each); None when there is no checkpoint,
+    CLIError when none loads."""
+    found = newest_usable([p for _, p in numbered_files(ckpt_dir, CKPT_RE)], load_checkpoint_file,
+                          label=lambda p: p.name, warn=warn)
+    return None if found is None else found[1]
 
 
 def _atomic_write(path: Path, data: bytes) -> None:
@@ -148,6 +165,7 @@ def new_state(cfg: dict[str, Any], pcfg: PolicyConfig) -> TrainState:
     opts.update(cfg.get("cma_options") or {})
     try:
         es = cma.CMAEvolutionStrategy(x0, float(cfg["sigma0"]), opts)
-    except (ValueError, TypeError) as exc:
-        raise CLIError(f"cma_options: {exc}") from None
+    except Exception as exc:  # noqa: BLE001 -- cma checks its options with asserts, ValueError, TypeError...
+        raise CLIError(f"cma_options = {cfg.get('cma_options')!r}: not accepted by cma ({type(exc).__name__}"
+                       f"{': ' + str(exc).splitlines()[0] if str(exc).strip() else ''})") from None
     return TrainState(es, 0, es.opts["randn"].state)

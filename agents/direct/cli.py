@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import sys
 import time
 from pathlib import Path
 from typing import Any
@@ -11,7 +12,7 @@ from agents.config import (
     read_config,
 )
 from agents.direct.algorithm import CMAES
-from agents.direct.checkpoints import TrainState, latest_checkpoint
+from agents.direct.checkpoints import TrainState, resume_state
 from agents.direct.config import ALGO, resolve_config, validate
 from agents.rundir import RunPaths
 from drill_env.cli import CLIError
@@ -36,21 +37,28 @@ def open_run(args) -> tuple[RunPaths, dict[str, Any], TrainState | None]:
         if args.checkpoint_every is not None:
             cfg["checkpoint_every"] = args.checkpoint_every
         validate(cfg)
-        path = latest_checkpoint(run.checkpoints)
-        if path is None:
+        state = resume_state(run.checkpoints, warn=lambda m: print(f"[cmaes] {m}", file=sys.stderr, flush=True))
+        if state is None:
             raise CLIError(f"--resume: no checkpoint in {str(run.checkpoints)!r}")
-        try:
-            state = TrainState.loads(path.read_bytes())
-        except Exception as exc:  # noqa: BLE001 -- any unpickling failure is a corrupt checkpoint for the user
-            raise CLIError(f"{path}: cannot load the checkpoint ({exc})") from None
         return run, cfg, state
     if not args.algo:
         raise CLIError("--algo is required unless --resume is given")
     cfg = resolve_config(args)
     run = RunPaths(Path(args.run_dir) if args.run_dir else Path("runs") / f"{ALGO}_{time.strftime('%Y%m%d-%H%M%S')}")
+    check_run_dir(run.root)
     if run.config.exists():
         raise CLIError(f"--run-dir {str(run.root)!r} already holds a run; use --resume or another folder")
     return run, cfg, None
+
+
+def check_run_dir(root: Path) -> None:
+    """CLIError unless ``root`` is, or can be made, a folder: neither it nor its nearest existing parent a file."""
+    p = root
+    while not p.exists() and p != p.parent:
+        p = p.parent
+    if p.exists() and not p.is_dir():
+        what = "--run-dir" if p == root else f"--run-dir {str(root)!r}: its parent"
+        raise CLIError(f"{what} {str(p)!r} is a file, not a folder")
 
 
 def train(args, log=print) -> int:

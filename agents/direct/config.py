@@ -93,9 +93,10 @@ def validate(cfg: dict[str, Any]) -> None:
     integer("plateau_generations", 0)
     if cfg["popsize"] is not None:
         integer("popsize", 2)
-    s = cfg["sigma0"]
-    if isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s) and s > 0):
-        raise CLIError(f"sigma0 = {s!r} is out of range; allowed: number > 0")
+    for key in ("sigma0", "plateau_tol"):
+        s = cfg[key]
+        if isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s) and s > 0):
+            raise CLIError(f"{key} = {s!r} is out of range; allowed: number > 0")
     _check_init(cfg["init"])
     pen = cfg["penalties"] or {}
     if not isinstance(pen, dict) or set(pen) - set(PENALTY_KEYS):
@@ -157,9 +158,21 @@ def env_config(env_id: str, env_kwargs: dict[str, Any]):
         env.close()
 
 
+def check_scenarios(cfg: dict[str, Any], ec) -> None:
+    """CLIError unless every training scenario is a valid reset of the env of ``ec`` (its EnvConfig): WOB_ref
+    and omega_ref in the env's ranges (checked before the run folder exists, not at the first reset)."""
+    for w, r in scenarios_of(cfg):
+        try:
+            ec.with_options({"wob_kn": w, "rpm": r})
+        except (ValueError, TypeError) as exc:
+            raise CLIError(f"train_scenarios: {exc}") from None
+
+
 def policy_config(cfg: dict[str, Any]) -> PolicyConfig:
-    """The policy of a run config, with the env interface (tick, torque range, WOB span) of its env."""
+    """The policy of a run config, with the env interface (tick, torque range, WOB span) of its env; the
+    training scenarios checked against that env (:func:`check_scenarios`)."""
     ec = env_config(cfg["env_id"], cfg["env_kwargs"])
+    check_scenarios(cfg, ec)
     try:
         return PolicyConfig.from_dict({**(cfg["policy"] or {}), "control_dt": ec.control_dt,
                                        "torque_max_knm": ec.torque_max_knm, "wob_offset_frac": ec.wob_offset_frac,

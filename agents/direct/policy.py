@@ -91,11 +91,33 @@ class DirectPolicy:
         if not isinstance(d, dict) or d.get("format") != FORMAT:
             raise ValueError(f"{path}: not a direct policy file (format {FORMAT!r} expected)")
         meta = {k: v for k, v in d.items() if k not in ("format", "policy", "params", "param_names")}
-        return cls(PolicyConfig.from_dict(d.get("policy")), d.get("params", []), meta)
+        try:
+            config = PolicyConfig.from_dict(d.get("policy"))
+        except (ValueError, TypeError) as exc:
+            raise ValueError(f"{path}: {exc}") from None
+        return cls(config, _checked_params(path, config, d.get("params")), meta)
 
     def __repr__(self) -> str:
         c = self.config
         return f"DirectPolicy({c.policy_class}, {c.n_params} params, features {list(c.base_features)})"
+
+
+def _checked_params(path: Path, config: PolicyConfig, params) -> np.ndarray:
+    """The ``params`` of a policy file as a vector; ValueError naming the file and the first bad entry (by its
+    name in ``param_names``) unless they are ``config.n_params`` finite numbers."""
+    n = config.n_params
+    if not isinstance(params, list):
+        raise ValueError(f"{path}: params must be a list of {n} numbers, got {type(params).__name__}")
+    if len(params) != n:
+        raise ValueError(f"{path}: params must be {n} numbers for this policy config, got {len(params)}")
+    names = config.param_names()
+    for i, v in enumerate(params):
+        name = names[i] if i < len(names) else str(i)
+        if isinstance(v, bool) or not isinstance(v, (int, float)):
+            raise ValueError(f"{path}: params[{i}] ({name}) = {v!r} is not a number")
+        if not np.isfinite(v):
+            raise ValueError(f"{path}: params[{i}] ({name}) = {v!r}; allowed: a finite number (no NaN / inf)")
+    return np.asarray(params, dtype=np.float64)
 
 
 # --------------------------------------------------------------------------------------------------

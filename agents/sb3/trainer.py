@@ -53,8 +53,10 @@ from agents.rundir import (
     Checkpoint,
     RunPaths,
     checkpoints,
+    first_line,
     save_checkpoint,
     save_model,
+    set_aside,
     stamp,
     write_timing,
 )
@@ -174,17 +176,10 @@ def load_checkpoint(cfg: dict[str, Any], run: RunPaths, ckpts: list[Checkpoint],
 
 
 def _set_aside(c: Checkpoint) -> Path:
-    dest = c.model.parent / "unusable"
-    dest.mkdir(exist_ok=True)
-    for p in (c.model, c.replay_buffer, c.vecnormalize):
-        if p is not None and p.exists():
-            p.replace(dest / p.name)
-    return dest
+    return set_aside([c.model, c.replay_buffer, c.vecnormalize])
 
 
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
+_first_line = first_line
 
 
 def build_callbacks(cfg: dict[str, Any], run: RunPaths, eval_env, eval_vec):
