@@ -34,7 +34,9 @@ by drilling with less WOB (the issue 10 rule "ROP ratio >= the baseline's").
 **Run folder** (the SB3 agents' layout, :mod:`agents.rundir`): ``config.yml``, ``command.txt`` (one line
 per start / resume), ``tb/`` (TensorBoard: ``train/fitness_best``, ``train/fitness_mean``, ``train/J_best``,
 ``train/J_best_<W>kN`` (the generation's best candidate, mean over the training rpms), ``train/J_mean_policy``
-and per WOB, ``train/J_best_so_far``, ``train/sigma``, ``time/*``), ``progress.csv`` (the same, one row a
+and per WOB, ``train/fitness_best_so_far`` and ``train/J_best_so_far`` (the fitness and the mean J of the best
+candidate so far; in runs older than issue 21 the ``J_best_so_far`` column held that fitness and there was no
+``fitness_best_so_far``), ``train/sigma``, ``time/*``), ``progress.csv`` (the same, one row a
 generation), ``checkpoints/cma_gen_<G>.pkl`` (the pickled ``CMAEvolutionStrategy``, the generation count, the state
 of its random generator (:class:`SeededRandn`, seeded with ``--seed``), the best so far; every ``checkpoint_every``
 generations and on every stop), ``best_policy.json`` (the best candidate seen: the policy file that
@@ -146,7 +148,8 @@ class Trainer:
             "fitness_best": float(fit[ib]),
             "fitness_mean": float(fit[:pop].mean()),
             "J_best": float(res.J[ib].mean()),
-            "J_best_so_far": float(self.state.best_fitness),
+            "fitness_best_so_far": float(self.state.best_fitness),
+            "J_best_so_far": float(np.mean(self.state.best_J)) if self.state.best_J else math.nan,
             "sigma": sigma,
         }
         if res.J.shape[0] > pop:
@@ -261,10 +264,11 @@ class Trainer:
                     self._save_mean()
                     write_timing(self.run_paths, ALGO, int(cfg["seed"]), st.wall_s, st.env_steps,
                                  generations=st.generation)
-                mp = f", mean policy {100 * row['J_mean_policy']:.2f} %" if "J_mean_policy" in row else ""
-                self.log(f"[cmaes] gen {st.generation}/{total}: best {100 * row['fitness_best']:.2f} %, "
-                         f"pop mean {100 * row['fitness_mean']:.2f} %{mp}, best so far "
-                         f"{100 * st.best_fitness:.2f} %, sigma {row['sigma']:.4f}, {wall:.1f} s "
+                mp = f", mean policy J {100 * row['J_mean_policy']:.2f} %" if "J_mean_policy" in row else ""
+                self.log(f"[cmaes] gen {st.generation}/{total}: fitness best {100 * row['fitness_best']:.2f} %, "
+                         f"pop mean {100 * row['fitness_mean']:.2f} %{mp}, best so far: fitness "
+                         f"{100 * st.best_fitness:.2f} %, J {100 * row['J_best_so_far']:.2f} %, "
+                         f"sigma {row['sigma']:.4f}, {wall:.1f} s "
                          f"({row['env_steps_per_s']:.0f} env-steps/s)")
                 if last:
                     break
