@@ -199,3 +199,29 @@ def _plain(x):
     if isinstance(x, np.generic):
         return x.item()
     return x
+
+
+#: How close (relative) a lag must be to a whole number of ticks to count as one (float noise: 0.35 / 0.1).
+LAG_TICK_TOL = 1e-9
+
+
+def lag_in_ticks(lag_s: float, control_dt: float, what: str = "lag", warn: bool = True) -> int:
+    """A lag in seconds as whole control ticks, the one rule of every learner's history (the SB3 agents'
+    ``obs_history``, the direct policies' ``speed_lags_s`` / ``torque_lags_s``): the nearest tick, a half
+    rounded up (0.25 s -> 3 ticks, 0.35 s -> 4 at a 0.1 s tick), float noise below :data:`LAG_TICK_TOL` ignored.
+    A lag that is not a whole number of ticks gives one ``warning:`` line on stderr (once per lag and tick in a
+    process) saying what it becomes; ``warn=False`` for none."""
+    import math
+    import sys
+
+    x = float(lag_s) / float(control_dt)
+    k = math.floor(x + 0.5 + LAG_TICK_TOL * max(1.0, abs(x)))
+    if warn and abs(x - k) > LAG_TICK_TOL * max(1.0, abs(x)) and (lag_s, control_dt) not in _WARNED_LAGS:
+        _WARNED_LAGS.add((lag_s, control_dt))
+        print(f"warning: {what} {lag_s:g} s is not a whole number of control ticks ({control_dt:g} s): {x:.4g} "
+              f"ticks, rounded to {k} ({k * float(control_dt):g} s; halves round up)", file=sys.stderr, flush=True)
+    return k
+
+
+_WARNED_LAGS: set = set()
+

@@ -58,6 +58,7 @@ from typing import Any
 
 import numpy as np
 
+from agents.config import lag_in_ticks
 from drill_env.observation import ANGLE_SCALE, OBS_INDEX, OMEGA_SCALE
 from drill_env.params import DrillString
 
@@ -163,7 +164,7 @@ class PolicyConfig:
         if self.obs_mode not in ("surface", "full"):
             raise ValueError(f"policy.obs_mode = {self.obs_mode!r} is not allowed; allowed: surface, full")
         for lag in self.speed_lags_s + self.torque_lags_s:
-            if round(lag / self.control_dt) < 1:
+            if lag_in_ticks(lag, self.control_dt, "policy lag") < 1:
                 raise ValueError(f"a lag of {lag:g} s is shorter than the control tick {self.control_dt:g} s")
 
     # ---- construction and serialisation
@@ -254,7 +255,7 @@ class PolicyConfig:
         return names
 
     def lag_ticks(self, lags_s: tuple[float, ...]) -> tuple[int, ...]:
-        return tuple(round(x / self.control_dt) for x in lags_s)
+        return tuple(lag_in_ticks(x, self.control_dt, warn=False) for x in lags_s)  # (warned at the check)
 
 
 # --------------------------------------------------------------------------------------------------

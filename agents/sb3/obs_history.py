@@ -3,11 +3,12 @@ ago (issue 10: the surface observation is a partial view of the string's state).
 
 The training config key ``obs_history: {lags_s: [0.5, 1.0, 1.5, 2.0]}`` makes the agent see
 
-    x_k = [o_k, o_{k - L_1}, ..., o_{k - L_m}],   L_i = round(lag_i / control_dt) ticks,
+    x_k = [o_k, o_{k - L_1}, ..., o_{k - L_m}],   L_i = lag_i / control_dt ticks (the nearest, halves up),
 
-the current observation first (so its channels keep their :data:`drill_env.observation.OBS_INDEX` positions), and
-before the episode has L_i ticks the first observation of the episode in place of the missing ones (the
-direct policies of :mod:`agents.direct` use the same rule).
+with :func:`agents.config.lag_in_ticks` (a warning when a lag is not a whole number of ticks): the current
+observation first (so its channels keep their :data:`drill_env.observation.OBS_INDEX` positions), and before the
+episode has L_i ticks the first observation of the episode in place of the missing ones (the direct policies of
+:mod:`agents.direct` use the same rules).
 
 One implementation, :class:`ObsHistory` (a ring buffer per row, numpy), serves both sides: the training VecEnv
 :class:`VecObsHistory` (inside VecNormalize, so the statistics cover the augmented vector and SB3's replay buffer
@@ -19,6 +20,8 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
+
+from agents.config import lag_in_ticks
 
 #: the one accepted key of ``obs_history``
 KEYS = ("lags_s",)
@@ -46,7 +49,7 @@ def lag_ticks(obs_history: dict[str, Any] | None, control_dt: float) -> tuple[in
         if not (np.isfinite(dt) and dt > 0):  # a bad tick is the env's error to report, not the history's
             out.append(1)
             continue
-        k = round(float(lag) / dt)
+        k = lag_in_ticks(lag, dt, "obs_history.lags_s entry")
         if k < 1:
             raise ValueError(f"obs_history.lags_s entry {lag!r} is shorter than the control tick {control_dt:g} s")
         out.append(k)
