@@ -93,15 +93,50 @@ class RunPaths:
         return self.root / "timing.json"
 
 
-def append_csv_row(path: Path, row: dict) -> None:
-    """Append ``row`` to the CSV file ``path`` (its header first when the file is new): a run's per-generation
-    or per-evaluation record."""
+def read_csv_rows(path: Path) -> tuple[list[str], list[dict]]:
+    """(header, rows) of a run's CSV record; a row cut short (a kill mid-write) or with extra fields is dropped.
+    ([], []) for a missing or unreadable file."""
     import csv
 
-    new = not path.is_file()
+    try:
+        with open(path, newline="") as fh:
+            rd = csv.DictReader(fh)
+            rows = list(rd)
+            header = list(rd.fieldnames or [])
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return [], []
+    return header, [r for r in rows if None not in r and None not in r.values()]
+
+
+def write_csv_rows(path: Path, header: list[str], rows: list[dict]) -> None:
+    """Write a run's CSV record whole (atomically), the fields of ``header`` (missing ones empty)."""
+    import csv
+
+    from drill_env.files import atomic_output
+
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=header, restval="", extrasaction="ignore")
+        wr.writeheader()
+        wr.writerows(rows)
+
+
+def append_csv_row(path: Path, row: dict) -> None:
+    """Append ``row`` to the CSV file ``path`` (its header first when the file is new): a run's per-generation
+    or per-evaluation record. A file whose header has other columns (a run older than a new column, or a
+    truncated file) is rewritten first with the union of the columns, so that every value stays under its name."""
+    import csv
+
+    header = []
+    if path.is_file():
+        with open(path, newline="") as fh:
+            header = next(csv.reader(fh), [])
+    if header and header != list(row):
+        old_header, rows = read_csv_rows(path)
+        write_csv_rows(path, old_header + [k for k in row if k not in old_header], rows)
+        header = old_header + [k for k in row if k not in old_header]
     with open(path, "a", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=list(row))
-        if new:
+        wr = csv.DictWriter(fh, fieldnames=header or list(row), restval="")
+        if not header:
             wr.writeheader()
         wr.writerow(row)
 

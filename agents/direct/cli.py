@@ -13,7 +13,7 @@ from agents.config import (
 )
 from agents.direct.algorithm import CMAES
 from agents.direct.checkpoints import TrainState, resume_state
-from agents.direct.config import ALGO, resolve_config, validate
+from agents.direct.config import ALGO, DEFAULTS, resolve_config, validate
 from agents.rundir import RunPaths
 from drill_env.cli import CLIError
 
@@ -32,6 +32,13 @@ def open_run(args) -> tuple[RunPaths, dict[str, Any], TrainState | None]:
         if args.env_kwargs or args.params or args.init or args.hyperparams:
             raise CLIError("--resume continues the run's own config; --env-kwargs/--params/--init/--hyperparams "
                            "not allowed")
+        missing = sorted(set(DEFAULTS) - set(cfg))
+        if missing:
+            raise CLIError(f"{run.config}: not a complete cmaes run config (no {missing[0]!r})")
+        try:
+            validate(cfg)
+        except CLIError as exc:
+            raise CLIError(f"{run.config}: {exc}") from None
         if args.generations is not None:
             cfg["generations"] = args.generations
         if args.checkpoint_every is not None:

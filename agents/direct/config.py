@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import (
+    check_seed,
     default_hyperparams_path,
     parse_kv,
     read_yaml_section,
@@ -111,6 +112,10 @@ def validate(cfg: dict[str, Any]) -> None:
         if not isinstance(cfg[key], bool):
             raise CLIError(f"{key} must be true or false, got {cfg[key]!r}")
     scenarios_of(cfg)
+    if "seed" in cfg:  # a run config (config.yml) also holds the seed and the env id
+        check_seed(cfg["seed"], "seed")
+    if "env_id" in cfg and not (isinstance(cfg["env_id"], str) and cfg["env_id"]):
+        raise CLIError(f"env_id = {cfg['env_id']!r}: expected an env id such as DrillString-v0")
 
 
 def resolve_config(args) -> dict[str, Any]:

@@ -51,7 +51,6 @@ interrupts at once. Exit code 2 with one ``error:`` line on bad input.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import time
@@ -70,9 +69,8 @@ from agents.direct.config import (
 )
 from agents.direct.evaluator import BatchEvaluator, EvalResult, EvalSpec, RayEvaluator
 from agents.direct.policy import RUN_POLICY_FILE, DirectPolicy
-from agents.rundir import RunPaths, append_csv_row, write_timing
+from agents.rundir import RunPaths, append_csv_row, read_csv_rows, write_csv_rows, write_timing
 from drill_env.cli import EXIT_INTERRUPTED, CLIError, StopFlag
-from drill_env.files import atomic_output
 
 # --------------------------------------------------------------------------------------------------
 # the training loop
@@ -181,15 +179,27 @@ class Trainer:
         path = self.run_paths.root / PROGRESS_FILE
         if not path.is_file():
             return
-        with open(path, newline="") as fh:
-            rows = list(csv.DictReader(fh))
-        keep = [r for r in rows if int(r["generation"]) <= self.state.generation]
-        if len(keep) != len(rows):
-            with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
-                if keep:
-                    wr = csv.DictWriter(fh, fieldnames=list(keep[0]))
-                    wr.writeheader()
-                    wr.writerows(keep)
+        header, rows = read_csv_rows(path)
+        try:
+            n_lines = len(path.read_text().splitlines()) - 1
+        except (OSError, UnicodeDecodeError):
+            n_lines = -1
+
+        def gen(r):
+            try:
+                return int(r.get("generation", ""))
+            except (TypeError, ValueError):
+                return None
+
+        keep = [r for r in rows if (g := gen(r)) is not None and g <= self.state.generation]
+        bad = n_lines - sum(gen(r) is not None for r in rows)
+        if bad or "generation" not in header:
+            self.log(f"[cmaes] warning: {path}: {max(bad, 1)} unreadable row(s) (truncated or corrupt) dropped")
+        if len(keep) != n_lines:
+            if keep and "generation" in header:
+                write_csv_rows(path, header, keep)
+            else:
+                path.unlink()
 
     def _save_best(self) -> None:
         st = self.state
