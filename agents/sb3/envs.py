@@ -7,6 +7,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.envs import PAPER_SCENARIO, make_env, make_kwargs
+from agents.rundir import first_line as _first_line
 from agents.sb3.hyperparams import normalize_kwargs
 from drill_env.cli import CLIError
 
@@ -98,11 +99,6 @@ def history_lags(cfg: dict[str, Any]) -> tuple[int, ...]:
 
     dt = float((cfg.get("env_kwargs") or {}).get("control_dt", EnvConfig.control_dt))
     return lag_ticks(cfg.get("obs_history"), dt)
-
-
-def _first_line(exc: BaseException) -> str:
-    text = str(exc).strip()
-    return text.splitlines()[0] if text else type(exc).__name__
 
 
 def make_eval_env(cfg: dict[str, Any]):
