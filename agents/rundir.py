@@ -93,15 +93,50 @@ class RunPaths:
         return self.root / "timing.json"
 
 
-def append_csv_row(path: Path, row: dict) -> None:
-    """Append ``row`` to the CSV file ``path`` (its header first when the file is new): a run's per-generation
-    or per-evaluation record."""
+def read_csv_rows(path: Path) -> tuple[list[str], list[dict]]:
+    """(header, rows) of a run's CSV record; a row cut short (a kill mid-write) or with extra fields is dropped.
+    ([], []) for a missing or unreadable file."""
     import csv
 
-    new = not path.is_file()
+    try:
+        with open(path, newline="") as fh:
+            rd = csv.DictReader(fh)
+            rows = list(rd)
+            header = list(rd.fieldnames or [])
+    except (OSError, UnicodeDecodeError, csv.Error):
+        return [], []
+    return header, [r for r in rows if None not in r and None not in r.values()]
+
+
+def write_csv_rows(path: Path, header: list[str], rows: list[dict]) -> None:
+    """Write a run's CSV record whole (atomically), the fields of ``header`` (missing ones empty)."""
+    import csv
+
+    from drill_env.files import atomic_output
+
+    with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
+        wr = csv.DictWriter(fh, fieldnames=header, restval="", extrasaction="ignore")
+        wr.writeheader()
+        wr.writerows(rows)
+
+
+def append_csv_row(path: Path, row: dict) -> None:
+    """Append ``row`` to the CSV file ``path`` (its header first when the file is new): a run's per-generation
+    or per-evaluation record. A file whose header has other columns (a run older than a new column, or a
+    truncated file) is rewritten first with the union of the columns, so that every value stays under its name."""
+    import csv
+
+    header = []
+    if path.is_file():
+        with open(path, newline="") as fh:
+            header = next(csv.reader(fh), [])
+    if header and header != list(row):
+        old_header, rows = read_csv_rows(path)
+        write_csv_rows(path, old_header + [k for k in row if k not in old_header], rows)
+        header = old_header + [k for k in row if k not in old_header]
     with open(path, "a", newline="") as fh:
-        wr = csv.DictWriter(fh, fieldnames=list(row))
-        if new:
+        wr = csv.DictWriter(fh, fieldnames=header or list(row), restval="")
+        if not header:
             wr.writeheader()
         wr.writerow(row)
 
@@ -183,6 +218,51 @@ def latest_checkpoint(ckpt_dir: Path) -> Checkpoint | None:
     """The checkpoint with the most steps in ``ckpt_dir`` (None if there is none)."""
     found = checkpoints(ckpt_dir)
     return found[0] if found else None
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (its type's name when it has none): a one-line reason."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def set_aside(files) -> Path | None:
+    """Move the existing ``files`` (one checkpoint's) into ``unusable/`` beside them; that folder (None if
+    there was nothing to move)."""
+    files = [Path(p) for p in files if p is not None and Path(p).exists()]
+    if not files:
+        return None
+    dest = files[0].parent / "unusable"
+    dest.mkdir(exist_ok=True)
+    for p in files:
+        p.replace(dest / p.name)
+    return dest
+
+
+def newest_usable(candidates, load, files=lambda c: [c], label=str, warn=None):
+    """The one checkpoint reader of a resume: ``(candidate, load(candidate))`` for the first (newest) of
+    ``candidates`` that ``load`` reads without raising; the newer ones it could not read are then moved to
+    ``unusable/`` (:func:`set_aside` of ``files(candidate)``) with one ``warn`` line each. None when there are no
+    candidates; CLIError naming the newest failure (nothing moved) when none loads."""
+    from drill_env.cli import CLIError
+
+    problems = []
+    for c in candidates:
+        try:
+            loaded = load(c)
+        except Exception as exc:  # noqa: BLE001 -- a truncated file, a foreign pickle...: unusable
+            problems.append((c, first_line(exc)))
+            continue
+        for bad, why in problems:
+            moved = set_aside(files(bad))
+            if warn is not None:
+                warn(f"warning: checkpoint {label(bad)} is unusable ({why}); moved to {moved}; continuing from "
+                     f"{label(c)}")
+        return c, loaded
+    if problems:
+        raise CLIError(f"--resume: no usable checkpoint in {str(Path(files(problems[0][0])[0]).parent)!r} "
+                       f"(newest: {problems[0][1]})")
+    return None
 
 
 #: Attribute of a model that ``train.py`` saves, holding what is needed to use the model alone:

@@ -10,6 +10,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import (
+    check_seed,
     default_hyperparams_path,
     parse_kv,
     read_yaml_section,
@@ -93,9 +94,10 @@ def validate(cfg: dict[str, Any]) -> None:
     integer("plateau_generations", 0)
     if cfg["popsize"] is not None:
         integer("popsize", 2)
-    s = cfg["sigma0"]
-    if isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s) and s > 0):
-        raise CLIError(f"sigma0 = {s!r} is out of range; allowed: number > 0")
+    for key in ("sigma0", "plateau_tol"):
+        s = cfg[key]
+        if isinstance(s, bool) or not isinstance(s, (int, float)) or not (math.isfinite(s) and s > 0):
+            raise CLIError(f"{key} = {s!r} is out of range; allowed: number > 0")
     _check_init(cfg["init"])
     pen = cfg["penalties"] or {}
     if not isinstance(pen, dict) or set(pen) - set(PENALTY_KEYS):
@@ -110,6 +112,10 @@ def validate(cfg: dict[str, Any]) -> None:
         if not isinstance(cfg[key], bool):
             raise CLIError(f"{key} must be true or false, got {cfg[key]!r}")
     scenarios_of(cfg)
+    if "seed" in cfg:  # a run config (config.yml) also holds the seed and the env id
+        check_seed(cfg["seed"], "seed")
+    if "env_id" in cfg and not (isinstance(cfg["env_id"], str) and cfg["env_id"]):
+        raise CLIError(f"env_id = {cfg['env_id']!r}: expected an env id such as DrillString-v0")
 
 
 def resolve_config(args) -> dict[str, Any]:
@@ -157,9 +163,21 @@ def env_config(env_id: str, env_kwargs: dict[str, Any]):
         env.close()
 
 
+def check_scenarios(cfg: dict[str, Any], ec) -> None:
+    """CLIError unless every training scenario is a valid reset of the env of ``ec`` (its EnvConfig): WOB_ref
+    and omega_ref in the env's ranges (checked before the run folder exists, not at the first reset)."""
+    for w, r in scenarios_of(cfg):
+        try:
+            ec.with_options({"wob_kn": w, "rpm": r})
+        except (ValueError, TypeError) as exc:
+            raise CLIError(f"train_scenarios: {exc}") from None
+
+
 def policy_config(cfg: dict[str, Any]) -> PolicyConfig:
-    """The policy of a run config, with the env interface (tick, torque range, WOB span) of its env."""
+    """The policy of a run config, with the env interface (tick, torque range, WOB span) of its env; the
+    training scenarios checked against that env (:func:`check_scenarios`)."""
     ec = env_config(cfg["env_id"], cfg["env_kwargs"])
+    check_scenarios(cfg, ec)
     try:
         return PolicyConfig.from_dict({**(cfg["policy"] or {}), "control_dt": ec.control_dt,
                                        "torque_max_knm": ec.torque_max_knm, "wob_offset_frac": ec.wob_offset_frac,

@@ -34,7 +34,9 @@ by drilling with less WOB (the issue 10 rule "ROP ratio >= the baseline's").
 **Run folder** (the SB3 agents' layout, :mod:`agents.rundir`): ``config.yml``, ``command.txt`` (one line
 per start / resume), ``tb/`` (TensorBoard: ``train/fitness_best``, ``train/fitness_mean``, ``train/J_best``,
 ``train/J_best_<W>kN`` (the generation's best candidate, mean over the training rpms), ``train/J_mean_policy``
-and per WOB, ``train/J_best_so_far``, ``train/sigma``, ``time/*``), ``progress.csv`` (the same, one row a
+and per WOB, ``train/fitness_best_so_far`` and ``train/J_best_so_far`` (the fitness and the mean J of the best
+candidate so far; in runs older than issue 21 the ``J_best_so_far`` column held that fitness and there was no
+``fitness_best_so_far``), ``train/sigma``, ``time/*``), ``progress.csv`` (the same, one row a
 generation), ``checkpoints/cma_gen_<G>.pkl`` (the pickled ``CMAEvolutionStrategy``, the generation count, the state
 of its random generator (:class:`SeededRandn`, seeded with ``--seed``), the best so far; every ``checkpoint_every``
 generations and on every stop), ``best_policy.json`` (the best candidate seen: the policy file that
@@ -49,7 +51,6 @@ interrupts at once. Exit code 2 with one ``error:`` line on bad input.
 
 from __future__ import annotations
 
-import csv
 import json
 import math
 import time
@@ -68,9 +69,8 @@ from agents.direct.config import (
 )
 from agents.direct.evaluator import BatchEvaluator, EvalResult, EvalSpec, RayEvaluator
 from agents.direct.policy import RUN_POLICY_FILE, DirectPolicy
-from agents.rundir import RunPaths, append_csv_row, write_timing
+from agents.rundir import RunPaths, append_csv_row, read_csv_rows, write_csv_rows, write_timing
 from drill_env.cli import EXIT_INTERRUPTED, CLIError, StopFlag
-from drill_env.files import atomic_output
 
 # --------------------------------------------------------------------------------------------------
 # the training loop
@@ -146,7 +146,8 @@ class Trainer:
             "fitness_best": float(fit[ib]),
             "fitness_mean": float(fit[:pop].mean()),
             "J_best": float(res.J[ib].mean()),
-            "J_best_so_far": float(self.state.best_fitness),
+            "fitness_best_so_far": float(self.state.best_fitness),
+            "J_best_so_far": float(np.mean(self.state.best_J)) if self.state.best_J else math.nan,
             "sigma": sigma,
         }
         if res.J.shape[0] > pop:
@@ -178,15 +179,27 @@ class Trainer:
         path = self.run_paths.root / PROGRESS_FILE
         if not path.is_file():
             return
-        with open(path, newline="") as fh:
-            rows = list(csv.DictReader(fh))
-        keep = [r for r in rows if int(r["generation"]) <= self.state.generation]
-        if len(keep) != len(rows):
-            with atomic_output(path) as tmp, open(tmp, "w", newline="") as fh:
-                if keep:
-                    wr = csv.DictWriter(fh, fieldnames=list(keep[0]))
-                    wr.writeheader()
-                    wr.writerows(keep)
+        header, rows = read_csv_rows(path)
+        try:
+            n_lines = len(path.read_text().splitlines()) - 1
+        except (OSError, UnicodeDecodeError):
+            n_lines = -1
+
+        def gen(r):
+            try:
+                return int(r.get("generation", ""))
+            except (TypeError, ValueError):
+                return None
+
+        keep = [r for r in rows if (g := gen(r)) is not None and g <= self.state.generation]
+        bad = n_lines - sum(gen(r) is not None for r in rows)
+        if bad or "generation" not in header:
+            self.log(f"[cmaes] warning: {path}: {max(bad, 1)} unreadable row(s) (truncated or corrupt) dropped")
+        if len(keep) != n_lines:
+            if keep and "generation" in header:
+                write_csv_rows(path, header, keep)
+            else:
+                path.unlink()
 
     def _save_best(self) -> None:
         st = self.state
@@ -261,10 +274,11 @@ class Trainer:
                     self._save_mean()
                     write_timing(self.run_paths, ALGO, int(cfg["seed"]), st.wall_s, st.env_steps,
                                  generations=st.generation)
-                mp = f", mean policy {100 * row['J_mean_policy']:.2f} %" if "J_mean_policy" in row else ""
-                self.log(f"[cmaes] gen {st.generation}/{total}: best {100 * row['fitness_best']:.2f} %, "
-                         f"pop mean {100 * row['fitness_mean']:.2f} %{mp}, best so far "
-                         f"{100 * st.best_fitness:.2f} %, sigma {row['sigma']:.4f}, {wall:.1f} s "
+                mp = f", mean policy J {100 * row['J_mean_policy']:.2f} %" if "J_mean_policy" in row else ""
+                self.log(f"[cmaes] gen {st.generation}/{total}: fitness best {100 * row['fitness_best']:.2f} %, "
+                         f"pop mean {100 * row['fitness_mean']:.2f} %{mp}, best so far: fitness "
+                         f"{100 * st.best_fitness:.2f} %, J {100 * row['J_best_so_far']:.2f} %, "
+                         f"sigma {row['sigma']:.4f}, {wall:.1f} s "
                          f"({row['env_steps_per_s']:.0f} env-steps/s)")
                 if last:
                     break
