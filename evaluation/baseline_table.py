@@ -106,46 +106,83 @@ def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
     return p
 
 
-def swept_parameters(folder: str | Path, rpm: float, t_end: float = 100.0) -> tuple[str, dict[float, dict]]:
-    """(baseline, {WOB kN: its best parameters}) from a sweep's summary.json (eq. 6 panels, ``t_end``, ``rpm``)."""
+def swept_parameters(folder: str | Path, rpm: float, t_end: float = 100.0,
+                     wobs=None) -> tuple[str, dict[float, dict]]:
+    """(baseline, {WOB kN: its best parameters}) from a sweep's summary.json (eq. 6 panels, ``t_end``, ``rpm``).
+
+    ValueError naming the folder and the reason if the sweep is not a softspeed/ztorque one at ``rpm`` over
+    ``t_end``, or (given ``wobs``) has a best point at none of them; a one-line warning for the WOBs it lacks."""
     s = json.loads((Path(folder) / "summary.json").read_text())
+    if not isinstance(s, dict) or not isinstance(s.get("config"), dict) or not isinstance(s.get("panels"), list):
+        raise ValueError(f"--from-sweeps {folder}: summary.json is not a sweep summary (no config and panels)")
     base, axes = s.get("baseline", "pi"), s.get("axes", ["kp", "ki"])
     cfg = s["config"]
-    if base not in ("softspeed", "ztorque") or cfg["rpm"] != rpm or cfg["t_end"] != t_end:
+    if base not in ("softspeed", "ztorque") or cfg.get("rpm") != rpm or cfg.get("t_end") != t_end:
         raise ValueError(f"--from-sweeps {folder}: need a softspeed or ztorque sweep at {rpm:g} rpm over {t_end:g} s, "
-                         f"got baseline {base!r}, {cfg['rpm']:g} rpm, {cfg['t_end']:g} s")
+                         f"got baseline {base!r}, {cfg.get('rpm')} rpm, {cfg.get('t_end')} s")
     best = {}
     for p in s["panels"]:
-        if p["law"] == "eq6" and p["kw_kns"] == 0 and p["optimum"]:
+        if p.get("law") == "eq6" and p.get("kw_kns") == 0 and p.get("optimum"):
             best[float(p["wob_kn"])] = {a: float(p["optimum"][a]) for a in axes}
+    if wobs is not None:
+        missing = [w for w in wobs if w not in best]
+        have = ", ".join(f"{w:g}" for w in sorted(best)) or "none"
+        why = f"its eq. (6) panels (kw 0) with a best point are at WOB {have} kN"
+        if len(missing) == len(wobs):
+            raise ValueError(f"--from-sweeps {folder}: no row: {why}, none of --wob-kn "
+                             + " ".join(f"{w:g}" for w in wobs))
+        if missing:
+            print(f"{PROG}: warning: --from-sweeps {folder}: no {base}-swept row at "
+                  + ", ".join(f"{w:g}" for w in missing) + f" kN: {why}", file=sys.stderr)
     return base, best
 
 
+def check_env_kwargs(env_id: str, kw: dict) -> None:
+    """ValueError (naming the field) if ``gymnasium.make(env_id, **kw)`` would refuse ``kw``: checked before any
+    work by the env's own validation (:class:`drill_env.env_config.EnvConfig`)."""
+    import gymnasium as gym
+
+    import drill_env  # noqa: F401
+    from drill_env.env_config import EnvConfig
+
+    EnvConfig(**{**gym.spec(env_id).kwargs, **kw})
+
+
 def main(argv=None, prog: str = PROG) -> int:
+    from drill_env.cli import guarded_main, sigterm_as_interrupt
+
     args = build_parser(prog).parse_args(argv)
+    with sigterm_as_interrupt():
+        return guarded_main(prog, _run, args, prog, interrupted="interrupted; nothing written")
+
+
+def _run(args, prog: str) -> int:
+    from drill_env.cli import CLIError
+    from drill_env.files import check_output_dir
+
     try:
         for n in args.policies:
             check_name(n)
         if args.rig_episodes < 1 or args.seed < 0:
             raise ValueError("--rig-episodes must be >= 1 and --seed >= 0")
+        check_env_kwargs("DrillString-v0", {"wob_kn": args.wob_kn[0], "rpm": args.rpm, "t_end": args.t_end})
     except ValueError as exc:
-        from drill_env.cli import print_error
-
-        print_error(prog, str(exc))
-        return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+        raise CLIError(str(exc).splitlines()[0]) from None
     import gymnasium as gym
 
     import drill_env  # noqa: F401
 
+    rig = not args.no_rig and "DrillStringRig-v0" in gym.registry
+    if rig:
+        try:
+            check_env_kwargs("DrillStringRig-v0", {"randomize": None, "t_end": args.t_end})
+        except ValueError as exc:
+            raise CLIError(f"DrillStringRig-v0: {exc}".splitlines()[0] + " (or --no-rig)") from None
     try:
-        swept = [swept_parameters(f, args.rpm, args.t_end) for f in args.from_sweeps]
-    except (OSError, ValueError, KeyError) as exc:
-        from drill_env.cli import print_error
-
-        print_error(prog, f"--from-sweeps: {exc}".splitlines()[0])
-        return 2
+        swept = [swept_parameters(f, args.rpm, args.t_end, sorted({*args.wob_kn, *([120.0] if rig else [])})) for f in args.from_sweeps]
+    except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
+        raise CLIError(f"--from-sweeps: {exc}".splitlines()[0]) from None
+    out = check_output_dir(args.out, "--out", create=True)
 
     def extra_rows(env_id: str, kw: dict, wob: float, **more) -> list[dict]:
         rows = []
@@ -160,20 +197,20 @@ def main(argv=None, prog: str = PROG) -> int:
         rows = [evaluate(n, "DrillString-v0", kw, log=print) for n in args.policies]
         rows += extra_rows("DrillString-v0", kw, w)
         groups.append((f"DrillString-v0, WOB {w:g} kN, {args.rpm:g} rpm, eq. (6) law", rows))
-        print(markdown(groups[-1][0], rows), flush=True)
-    if not args.no_rig and "DrillStringRig-v0" in gym.registry:
+        print(markdown(groups[-1][0], rows) + "\n", flush=True)
+    if rig:
         nominal = {"randomize": None, "t_end": args.t_end}
         rows = [evaluate(n, "DrillStringRig-v0", nominal, log=print) for n in args.policies]
         rows += extra_rows("DrillStringRig-v0", nominal, 120.0)
         groups.append(("DrillStringRig-v0, nominal scenario (120 kN, 100 rpm, randomize=None), eq. (6) law", rows))
-        print(markdown(groups[-1][0], rows), flush=True)
+        print(markdown(groups[-1][0], rows) + "\n", flush=True)
         rnd = {"t_end": args.t_end}
         rows = [evaluate(n, "DrillStringRig-v0", rnd, num_envs=args.rig_episodes, seed=args.seed, log=print)
                 for n in args.policies]
         rows += extra_rows("DrillStringRig-v0", rnd, 120.0, num_envs=args.rig_episodes, seed=args.seed)
         groups.append((f"DrillStringRig-v0, {args.rig_episodes} randomized episodes (seeds {args.seed}.."
                        f"{args.seed + args.rig_episodes - 1}; mean ± sd of J), eq. (6) law", rows))
-        print(markdown(groups[-1][0], rows), flush=True)
+        print(markdown(groups[-1][0], rows) + "\n", flush=True)
     text = "# Classical baselines, one bit-rock law (eq. 6 of the instantaneous WOB)\n\n"
     text += "\n\n".join(markdown(t, r) for t, r in groups) + "\n\n"
     text += "Designs:\n\n" + "\n".join(
