@@ -131,7 +131,7 @@ def _grad_steps(model) -> int:
 
 
 def time_to_beat(runs: list[str], bare_rows: int) -> int:
-    from evaluation.time_to_beat import PAPER_WOBS, best_baseline_j, best_ratio, first_beat, read_progress
+    from evaluation.time_to_beat import PAPER_WOBS, best_baseline_j, best_ratio, first_beat, read_progress, unlike
 
     best = best_baseline_j()
     targets = {w: best[w][1] for w in PAPER_WOBS}
@@ -150,8 +150,9 @@ def time_to_beat(runs: list[str], bare_rows: int) -> int:
         except (ValueError, OSError, KeyError) as exc:
             print(f"| {run} | - | - | unreadable: {exc} | | | |")
             continue
-        if pr.env_id != "DrillString-v0":
-            print(f"| {run} | {pr.algo} | {len(pr.wall_s)} | n/a: trained on {pr.env_id} | | | |")
+        reason = unlike(pr, t_end=100.0)  # like with like: the targets are J over 100 s (best_baseline_j)
+        if reason:
+            print(f"| {run} | {pr.algo} | {len(pr.wall_s)} | n/a: {reason} | | | |")
             continue
         if pr.warm_started:
             notes.append(f"{run} is warm-started (its start is a baseline or an earlier policy): its time to beat does "

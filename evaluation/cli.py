@@ -117,6 +117,9 @@ def build_parser() -> argparse.ArgumentParser:
         action="store_true",
         help="run a model.zip that has no training settings on the env defaults (warned in the report)",
     )
+    p.add_argument("--scoreboard", action="store_true",
+                   help="run the scoreboard instead (every agent against every baseline); the other flags are "
+                   "its own: see evaluate.py --scoreboard --help")
     return p
 
 
@@ -139,6 +142,10 @@ def plan_from_args(args) -> EvalPlan:
     randomize = None
     if args.randomize is not None:
         randomize = parse_kv(args.randomize, "--randomize") or default_randomize(args.env)
+        for k, flag in (("wob_kn", "--wob-kn"), ("rpm", "--rpm")):
+            if k in randomize:  # the rows are labelled by the case: a drawn WOB_ref / omega_ref would belie them
+                raise CLIError(f"--randomize: set {k} with {flag}, not through --randomize (each row is labelled "
+                               f"by its {flag} case)")
     return EvalPlan(
         wobs=list(args.wob_kn),
         rpms=list(args.rpm),
@@ -226,7 +233,7 @@ def write_outputs(out: Path, rows, curves, specs, plan, args, warnings, partial,
     with atomic_outputs(finals, remove=stale) as temps:
         tmp = dict(zip(names, temps, strict=False))
         write_csv(tmp["results.csv"], rows)
-        tmp["table.md"].write_text(table, encoding="utf-8")
+        tmp["table.md"].write_text((f"**Incomplete: {partial}.**\n\n" if partial else "") + table, encoding="utf-8")
         if plots:
             plot_bit_rpm(tmp["bit_rpm.png"], curves, specs, plan.wobs, plan.rpms)
             plot_j_bars(tmp["J_bar.png"], summary, specs, plan.wobs, plan.rpms)

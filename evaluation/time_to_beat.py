@@ -54,6 +54,50 @@ class Progress:
     source: str
     env_id: str = "DrillString-v0"
     warm_started: bool = False
+    #: the env kwargs of the records' episodes (horizon, law, initial state, ...): :func:`record_env_kwargs`
+    env_kwargs: dict | None = None
+
+
+def record_env_kwargs(meta: dict, algo: str) -> dict:
+    """The env kwargs the run scored its records on: a direct search its training env (``env_kwargs``), an
+    SB3 run its evaluation env (:func:`agents.sb3.envs.eval_env_kwargs`: the paper scenario on its interface)."""
+    env_kwargs = dict(meta.get("env_kwargs") or {})
+    if algo == "cmaes":
+        return env_kwargs
+    from agents.sb3.envs import eval_env_kwargs
+
+    return eval_env_kwargs({**meta, "env_kwargs": env_kwargs})
+
+
+#: kwargs that do not change J of an episode (the agent's interface, reward-only penalties, the case itself)
+_NOT_J = ("control_dt", "obs_mode", "torque_max_knm", "wob_offset_frac", "torque_penalty", "wob_penalty",
+          "wob_kn", "rpm")
+
+
+def unlike(p: Progress, t_end: float = 100.0, env_id: str = "DrillString-v0") -> str:
+    """Why the run's records cannot be compared with the baselines' J (``env_id``, the env's defaults over
+    ``t_end`` s: :func:`best_baseline_j`), or "" when they can: the env id, the horizon, the bit-rock law
+    (``friction_source``) and every other kwarg that changes J must be the same."""
+    from drill_env.env_config import EnvConfig
+
+    if p.env_id != env_id:
+        return f"trained on {p.env_id}, the baselines are scored on {env_id}"
+    kw = dict(p.env_kwargs or {})
+    horizon = float(kw.pop("t_end", EnvConfig.t_end))
+    if not math.isclose(horizon, t_end):
+        return f"its records are over {horizon:g} s, the baselines' over {t_end:g} s"
+    defaults = EnvConfig()
+    diff = []
+    for k, v in kw.items():
+        if k in _NOT_J:
+            continue
+        base = getattr(defaults, k, None)
+        if v != base and not (k == "randomize" and not v):
+            diff.append(f"{k}={v!r} (baselines: {base!r})")
+    if diff:
+        what = "law" if any(d.startswith("friction_source") for d in diff) else "env kwargs"
+        return f"its records use other {what} than the baselines': " + ", ".join(diff)
+    return ""
 
 
 def _read_csv(path: Path) -> list[dict[str, str]]:
@@ -72,6 +116,7 @@ def read_progress(run: Path, wobs=PAPER_WOBS, rpm: float = 100.0) -> Progress:
     env_id, warm = str(meta.get("env_id", "DrillString-v0")), bool(meta.get("warm_started", False))
     p = _read_progress(run, wobs, rpm, meta)
     p.env_id, p.warm_started = env_id, warm
+    p.env_kwargs = record_env_kwargs(meta, p.algo)
     return p
 
 

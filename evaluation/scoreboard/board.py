@@ -91,6 +91,10 @@ def randomized_section(rows, policies: list[str], kinds: dict[str, str], wobs, r
             "best_baseline_per_wob": [{"wob_kn": w, "policy": b["policy"] if b else None} for w, b in best_w.items()]}
 
 
+#: the fewest training seeds a 95 % interval is given for (below: "n/a")
+MIN_SEEDS_CI = 3
+
+
 def seed_section(rows, runs, failed: list[dict[str, str]], v0_best: dict[float, float], wobs, reps: int,
                  folder: str, message: str) -> dict[str, Any]:
     """Per algorithm: each seed's J at each WOB, IQM with 95 % stratified bootstrap interval per WOB and over
@@ -104,13 +108,17 @@ def seed_section(rows, runs, failed: list[dict[str, str]], v0_best: dict[float, 
         for r, row in zip(rs, m, strict=True):
             r["J"] = [float(x) for x in row]
         entry: dict[str, Any] = {"algo": algo, "runs": rs, "n_seeds": len(rs), "per_wob": []}
+        def iqm_interval(x):  # no interval from fewer than MIN_SEEDS_CI seeds: lo and hi None ("n/a")
+            e = interval(x, "iqm", reps).as_dict()
+            return e if len(rs) >= MIN_SEEDS_CI else {**e, "lo": None, "hi": None}
+
         for j, w in enumerate(wobs):
             mu, sd = mean_std(m[:, j])
-            iqm = interval(m[:, j], "iqm", reps).as_dict()
+            iqm = iqm_interval(m[:, j])
             entry["per_wob"].append({"wob_kn": w, "iqm": iqm, "mean": mu, "std": sd,
                                      "J_ratio": ratio(iqm["value"], v0_best.get(w))})
         mu, sd = float(np.mean(m)), mean_std(m.mean(axis=1))[1]  # sd over seeds of each seed's mean J
-        entry["overall"] = {"iqm": interval(m, "iqm", reps).as_dict(), "mean": mu, "std": sd}
+        entry["overall"] = {"iqm": iqm_interval(m), "mean": mu, "std": sd}
         walls = [r["wall_s"] for r in rs if r.get("wall_s") is not None]
         entry["wall_s"] = {"mean": float(np.mean(walls)) if walls else None, "n": len(walls)}
         out["algos"].append(entry)
@@ -167,9 +175,9 @@ def headline(board: dict[str, Any]) -> list[str]:
         for a in seeds["algos"]:
             o = a["overall"]
             n = f"{a['n_seeds']} seed" + ("" if a["n_seeds"] == 1 else "s")
+            ci = ("n/a" if o["iqm"]["lo"] is None else f"{100 * o['iqm']['lo']:.2f}, {100 * o['iqm']['hi']:.2f}")
             lines.append(f"training seeds, {a['algo']} ({n}): IQM J {100 * o['iqm']['value']:.2f} % "
-                         f"[{100 * o['iqm']['lo']:.2f}, {100 * o['iqm']['hi']:.2f}], mean {100 * o['mean']:.2f} ± "
-                         f"{100 * o['std']:.2f} %")
+                         f"[{ci}], mean {100 * o['mean']:.2f} ± {100 * o['std']:.2f} %")
     else:
         lines.append(seeds["message"] or "no training-seed runs")
     return lines

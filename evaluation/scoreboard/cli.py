@@ -122,7 +122,16 @@ def load_seed_specs(folder: Path, used: set[str], device: str, plan, progress):
     cannot be loaded or run on (a)'s scenarios is listed as unusable (with the reason), not an error."""
     runs, message = seed_runs(folder)
     specs, records, unusable = [], [], []
+    seen: dict[tuple[str, int], str] = {}
     for r in runs:
+        if r.seed is None:
+            unusable.append({"folder": r.path.name, "reason": "its config.yml gives no training seed (the folder "
+                             "name is not read as one)"})
+            continue
+        if (r.algo, r.seed) in seen:
+            unusable.append({"folder": r.path.name, "reason": f"seed {r.seed} (config.yml) duplicates "
+                             f"{seen[r.algo, r.seed]}: each seed counts once"})
+            continue
         try:
             (spec,) = resolve_policies([str(r.path)], device)
             progress.section(f"checking {r.path.name}")
@@ -134,6 +143,7 @@ def load_seed_specs(folder: Path, used: set[str], device: str, plan, progress):
         while spec.name in used:
             spec.name, k = f"{base}_{k}", k + 1
         used.add(spec.name)
+        seen[r.algo, r.seed] = r.path.name
         info = agent_info(r.path)
         t = r.timing or {}
         records.append({"algo": r.algo, "seed": r.seed, "folder": r.path.name, "name": spec.name,

@@ -101,9 +101,15 @@ def shipped_agents(root: Path = PRETRAINED) -> list[Path]:
 @dataclass
 class SeedRun:
     algo: str
-    seed: int
+    seed: int | None  #: the training seed of the run's config.yml (None if it gives none; not the folder name)
     path: Path
     timing: dict[str, Any] | None  #: timing.json (wall_s, env_steps), None if absent or unreadable
+
+
+def config_seed(folder: Path) -> int | None:
+    """The training seed in ``folder/config.yml`` (an integer >= 0), or None."""
+    seed = _read_config(folder).get("seed")
+    return seed if isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0 else None
 
 
 def seed_runs(root: Path) -> tuple[list[SeedRun], str]:
@@ -117,8 +123,8 @@ def seed_runs(root: Path) -> tuple[list[SeedRun], str]:
     for d in root.iterdir():
         m = SEED_RUN_RE.match(d.name)
         if d.is_dir() and m:
-            runs.append(SeedRun(m.group("algo").lower(), int(m.group("seed")), d, read_timing(d)))
-    runs.sort(key=lambda r: (r.algo, r.seed))
+            runs.append(SeedRun(m.group("algo").lower(), config_seed(d), d, read_timing(d)))
+    runs.sort(key=lambda r: (r.algo, r.seed is None, r.seed or 0, r.path.name))
     if not runs:
         return [], f"no training-seed runs: {root} holds no <algo>_seed<k> folder"
     return runs, ""

@@ -43,6 +43,8 @@ def _pct(e: dict[str, float] | None) -> str:
     """An estimate {value, lo, hi} (fractions) as 'v [lo, hi]' in percent."""
     if not e or e.get("value") is None:
         return "–"
+    if e.get("lo") is None:  # too few seeds for an interval
+        return f"{100 * e['value']:.2f} [n/a]"
     return f"{100 * e['value']:.2f} [{100 * e['lo']:.2f}, {100 * e['hi']:.2f}]"
 
 
@@ -334,11 +336,12 @@ def plot_j_v0(path: Path, board: dict[str, Any]) -> None:
     for j, a in enumerate(algos):
         i = len(names) + j
         v = np.array([100 * p["iqm"]["value"] for p in a["per_wob"]])
-        lo = np.array([100 * p["iqm"]["lo"] for p in a["per_wob"]])
-        hi = np.array([100 * p["iqm"]["hi"] for p in a["per_wob"]])
+        lo = np.array([100 * (p["iqm"]["value"] if p["iqm"]["lo"] is None else p["iqm"]["lo"]) for p in a["per_wob"]])
+        hi = np.array([100 * (p["iqm"]["value"] if p["iqm"]["hi"] is None else p["iqm"]["hi"]) for p in a["per_wob"]])
         ax.errorbar(x + (i - (k - 1) / 2) * width, v, yerr=[v - lo, hi - v], fmt="D", ms=5, capsize=3,
                     color=colors.get(f"seeds:{a['algo']}"),
-                    label=f"{a['algo']}, {_seeds(a['n_seeds'])} (IQM, 95 % CI)")
+                    label=f"{a['algo']}, {_seeds(a['n_seeds'])} (IQM"
+                    + (", 95 % CI)" if a["overall"]["iqm"]["lo"] is not None else "; no CI below 3 seeds)"))
     _log_y(ax)
     ax.set_xticks(x, [f"{w:g} kN" for w in wobs])
     ax.set_ylabel("J (%)")

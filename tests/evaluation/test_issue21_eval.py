@@ -64,3 +64,133 @@ def test_table_console_tables_are_separated_by_a_blank_line(tmp_path):
     p = table("--t-end", "0.01", "--wob-kn", "100", "120", "--no-rig", "--policies", "pi", "--out", tmp_path / "o")
     assert p.returncode == 0, p.stderr
     assert "|\n\n**DrillString-v0, WOB 120 kN" in p.stdout
+
+
+# --------------------------------------------------------------------------------------------------
+# 5: time to beat compares like with like
+
+
+def _cmaes_record(run: Path, env_kwargs: str, env_id: str = "DrillString-v0") -> Path:
+    run.mkdir()
+    (run / "config.yml").write_text(f"algo: cmaes\nenv_id: {env_id}\nseed: 0\nenv_kwargs: {env_kwargs}\n")
+    cols = ["generation", "wall_s", "env_steps"] + [f"J_best_{w}kN_100rpm" for w in (100, 120, 140, 160)]
+    (run / "progress.csv").write_text(",".join(cols) + "\n1,10,1000,0.01,0.01,0.01,0.01\n")
+    return run
+
+
+@pytest.mark.parametrize(("env_kwargs", "env_id", "says"), [
+    ("{t_end: 300}", "DrillString-v0", "over 300 s, the baselines' over 100 s"),
+    ("{t_end: 100, friction_source: table2}", "DrillString-v0", "other law"),
+    ("{initial_rpm: 90}", "DrillString-v0", "initial_rpm=90"),
+    ("{}", "DrillStringRig-v0", "trained on DrillStringRig-v0"),
+])
+def test_time_to_beat_refuses_records_unlike_the_baselines(tmp_path, env_kwargs, env_id, says):
+    from evaluation.time_to_beat import read_progress, unlike
+
+    p = read_progress(_cmaes_record(tmp_path / "r", env_kwargs, env_id))
+    assert says in unlike(p, t_end=100.0)
+
+
+def test_time_to_beat_accepts_like_records(tmp_path):
+    from evaluation.time_to_beat import read_progress, unlike
+
+    assert unlike(read_progress(_cmaes_record(tmp_path / "r", "{t_end: 100, control_dt: 0.1}"))) == ""
+    sac = tmp_path / "sac"
+    sac.mkdir()  # an SB3 run scores its evaluations on the paper scenario (100 s) whatever its training horizon
+    (sac / "config.yml").write_text("algo: sac\nenv_id: DrillString-v0\nenv_kwargs: {control_dt: 0.1, t_end: 20}\n")
+    (sac / "eval_progress.csv").write_text("num_timesteps,train_wall_s,J_100kN,J_120kN,J_140kN,J_160kN\n"
+                                           "100,1.0,0.1,0.1,0.1,0.1\n")
+    assert unlike(read_progress(sac)) == ""
+    (sac / "config.yml").write_text("algo: sac\nenv_kwargs: {control_dt: 0.1}\neval_env_kwargs: {t_end: 50}\n")
+    assert "over 50 s" in unlike(read_progress(sac))
+
+
+# --------------------------------------------------------------------------------------------------
+# 7, 16c, 16f: evaluate.py
+
+
+def evaluate_cli(*args):
+    from evaluation.cli import main
+
+    return run_main(main, *args)
+
+
+@pytest.mark.parametrize("draw", ["wob_kn=[100,100]", "rpm=[60,80]"])
+def test_randomized_case_keys_are_refused(tmp_path, draw):
+    p = evaluate_cli("--policy", "pi", "--randomize", draw, "--wob-kn", "120", "--t-end", "1", "--no-plots",
+                     "--out", tmp_path / "o")
+    assert p.returncode == 2 and "--randomize" in one_line(p.stderr) and not (tmp_path / "o").exists()
+
+
+def test_scoreboard_flag_is_in_the_help():
+    p = evaluate_cli("--help")
+    assert p.returncode == 0 and "--scoreboard" in p.stdout
+
+
+def test_interrupted_table_md_is_marked_incomplete(tmp_path, monkeypatch):
+    import dataclasses
+
+    import evaluation.cli as cli
+
+    real = cli.evaluate
+
+    def first_case_then_ctrl_c(specs, plan, rows, curves):
+        real(specs, dataclasses.replace(plan, wobs=plan.wobs[:1]), rows=rows, curves=curves)
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(cli, "evaluate", first_case_then_ctrl_c)
+    p = evaluate_cli("--policy", "pi", "--wob-kn", "100", "120", "--t-end", "0.1", "--no-plots", "--out",
+                     tmp_path / "o")
+    assert p.returncode == 130
+    table = (tmp_path / "o" / "table.md").read_text()
+    assert table.startswith("**Incomplete: interrupted after 1 of 2")
+    assert "Incomplete" in (tmp_path / "o" / "report.md").read_text()
+
+
+# --------------------------------------------------------------------------------------------------
+# 13: the scoreboard's training seeds come from the runs' configs
+
+
+class _Quiet:
+    def section(self, *a):
+        pass
+
+
+def test_seed_runs_read_the_seed_from_config_and_refuse_duplicates(tmp_path):
+    import shutil
+
+    from evaluation.scoreboard.cli import load_seed_specs
+    from evaluation.scoreboard.runs import v0_plan
+
+    shipped = ROOT / "agents" / "pretrained" / "cmaes_v0"
+    for name, seed in (("cmaes_seed0", 0), ("cmaes_seed1", 0), ("cmaes_seed7", 3), ("cmaes_seed2", None)):
+        (tmp_path / name).mkdir()
+        shutil.copy(shipped / "policy.json", tmp_path / name / "policy.json")
+        if seed is not None:
+            text = (shipped / "config.yml").read_text().replace("seed: 0", f"seed: {seed}")
+            (tmp_path / name / "config.yml").write_text(text)
+    specs, records, unusable, _ = load_seed_specs(tmp_path, set(), "cpu", v0_plan(1.0), _Quiet())
+    assert [(r["folder"], r["seed"]) for r in records] == [("cmaes_seed0", 0), ("cmaes_seed7", 3)]
+    why = {u["folder"]: u["reason"] for u in unusable}
+    assert "duplicates cmaes_seed0" in why["cmaes_seed1"] and "no training seed" in why["cmaes_seed2"]
+
+
+def test_fewer_than_three_seeds_have_no_interval():
+    from evaluation.scoreboard import board as B
+    from evaluation.scoreboard.render import seed_tables
+
+    wobs = [100.0, 120.0]
+    rows = [{"policy": f"s{k}", "wob_kn": w, "episode": 0, "J": 0.1 + 0.01 * k} for k in range(3) for w in wobs]
+
+    def section(n):
+        runs = [{"algo": "cmaes", "name": f"s{k}", "seed": k, "folder": f"cmaes_seed{k}"} for k in range(n)]
+        return B.seed_section(rows, runs, [], {100.0: 0.2, 120.0: 0.2}, wobs, 200, "d", "")
+
+    one, three = section(1), section(3)
+    assert one["algos"][0]["overall"]["iqm"]["lo"] is None and one["algos"][0]["per_wob"][0]["iqm"]["hi"] is None
+    assert "[n/a]" in "\n".join(seed_tables(one, wobs))
+    assert three["algos"][0]["overall"]["iqm"]["lo"] is not None
+    assert "[n/a]" not in "\n".join(seed_tables(three, wobs))
+    board = {"v0": {"best_baseline": [], "rows": []}, "rig": {"nominal": {"best_baseline": [], "rows": []},
+             "randomized": {"policies": []}}, "policies": [], "seeds": one, "wobs": wobs}
+    assert any("[n/a]" in ln for ln in B.headline(board))

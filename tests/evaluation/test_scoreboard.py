@@ -39,8 +39,9 @@ def quick_board(tmp_path_factory):
         json.dumps({"algo": "cmaes", "seed": 0, "wall_s": 321.5, "env_steps": 4800}))
     (runs / "cmaes_seed1").mkdir()
     shutil.copy(CMAES / "policy.json", runs / "cmaes_seed1" / "policy.json")
+    (runs / "cmaes_seed1" / "config.yml").write_text((CMAES / "config.yml").read_text().replace("seed: 0", "seed: 1"))
     subprocess.run([sys.executable, str(ROOT / "train.py"), "--algo", "cmaes", "--generations", "1", "--params",
-                    "popsize=4", "--env-kwargs", "t_end=2", "--run-dir", str(runs / "cmaes_seed2")],
+                    "popsize=4", "--env-kwargs", "t_end=2", "--seed", "2", "--run-dir", str(runs / "cmaes_seed2")],
                    check=True, capture_output=True, cwd=ROOT)  # a real (tiny) run folder with its timing.json
     (runs / "sac_seed0").mkdir()  # no model yet: listed as not evaluated, not an error
     (runs / "notes").mkdir()  # not <algo>_seed<k>: ignored
