@@ -179,7 +179,8 @@ def _run(args, prog: str) -> int:
         except ValueError as exc:
             raise CLIError(f"DrillStringRig-v0: {exc}".splitlines()[0] + " (or --no-rig)") from None
     try:
-        swept = [swept_parameters(f, args.rpm, args.t_end, sorted({*args.wob_kn, *([120.0] if rig else [])})) for f in args.from_sweeps]
+        wobs = sorted({*args.wob_kn, *([120.0] if rig else [])})  # the rig rows take the 120 kN panel's
+        swept = [swept_parameters(f, args.rpm, args.t_end, wobs) for f in args.from_sweeps]
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
         raise CLIError(f"--from-sweeps: {exc}".splitlines()[0]) from None
     out = check_output_dir(args.out, "--out", create=True)

@@ -95,6 +95,13 @@ def randomized_section(rows, policies: list[str], kinds: dict[str, str], wobs, r
 MIN_SEEDS_CI = 3
 
 
+def seed_iqm(scores, n_seeds: int, reps: int) -> dict[str, Any]:
+    """IQM of a seeds' score matrix with its 95 % interval; below :data:`MIN_SEEDS_CI` seeds lo and hi are None
+    (printed "n/a": a bootstrap over one or two seeds is no interval)."""
+    e = interval(scores, "iqm", reps).as_dict()
+    return e if n_seeds >= MIN_SEEDS_CI else {**e, "lo": None, "hi": None}
+
+
 def seed_section(rows, runs, failed: list[dict[str, str]], v0_best: dict[float, float], wobs, reps: int,
                  folder: str, message: str) -> dict[str, Any]:
     """Per algorithm: each seed's J at each WOB, IQM with 95 % stratified bootstrap interval per WOB and over
@@ -108,17 +115,13 @@ def seed_section(rows, runs, failed: list[dict[str, str]], v0_best: dict[float, 
         for r, row in zip(rs, m, strict=True):
             r["J"] = [float(x) for x in row]
         entry: dict[str, Any] = {"algo": algo, "runs": rs, "n_seeds": len(rs), "per_wob": []}
-        def iqm_interval(x):  # no interval from fewer than MIN_SEEDS_CI seeds: lo and hi None ("n/a")
-            e = interval(x, "iqm", reps).as_dict()
-            return e if len(rs) >= MIN_SEEDS_CI else {**e, "lo": None, "hi": None}
-
         for j, w in enumerate(wobs):
             mu, sd = mean_std(m[:, j])
-            iqm = iqm_interval(m[:, j])
+            iqm = seed_iqm(m[:, j], len(rs), reps)
             entry["per_wob"].append({"wob_kn": w, "iqm": iqm, "mean": mu, "std": sd,
                                      "J_ratio": ratio(iqm["value"], v0_best.get(w))})
         mu, sd = float(np.mean(m)), mean_std(m.mean(axis=1))[1]  # sd over seeds of each seed's mean J
-        entry["overall"] = {"iqm": iqm_interval(m), "mean": mu, "std": sd}
+        entry["overall"] = {"iqm": seed_iqm(m, len(rs), reps), "mean": mu, "std": sd}
         walls = [r["wall_s"] for r in rs if r.get("wall_s") is not None]
         entry["wall_s"] = {"mean": float(np.mean(walls)) if walls else None, "n": len(walls)}
         out["algos"].append(entry)
