@@ -8,6 +8,7 @@ plan of scenarios and seeds every one of them meets, checked before any episode 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 from typing import Any
 
 from agents.envs import make_env
@@ -69,6 +70,24 @@ class PolicySpec:
         return policy
 
 
+def unknown_policy(name: str) -> str:
+    """The message for a ``--policy`` that is neither a baseline nor a file or folder: what there is, and the
+    likely meant one (a baseline in other case, a shipped agent's folder, a close spelling)."""
+    import difflib
+
+    from drill_env.files import display_path
+    from evaluation.scoreboard.discover import PRETRAINED, shipped_agents
+
+    shipped = [d.name for d in shipped_agents()]
+    meant = [b for b in BASELINES if b.lower() == name.lower()]
+    meant += [display_path(PRETRAINED / d) for d in shipped if d.lower() == Path(name).name.lower()]
+    meant = meant or difflib.get_close_matches(name, [*BASELINES, *shipped], n=1)
+    meant = [display_path(PRETRAINED / m) if m in shipped else m for m in meant]
+    hint = f"did you mean {meant[0]}? " if meant else ""
+    return (f"--policy {name!r}: no such baseline, model file or run folder; {hint}baselines: {', '.join(BASELINES)}"
+            f"; shipped agents: {', '.join(display_path(PRETRAINED / d) for d in shipped) or 'none'}")
+
+
 def resolve_policies(names: list[str], device: str) -> list[PolicySpec]:
     """One spec per ``--policy`` name (a baseline or a saved agent), with names made unique."""
     specs: list[PolicySpec] = []
@@ -77,6 +96,8 @@ def resolve_policies(names: list[str], device: str) -> list[PolicySpec]:
         if name in BASELINES:
             spec = PolicySpec(name, name)
         else:
+            if not Path(name).exists():
+                raise CLIError(unknown_policy(name))
             agent = load_agent(name, device=device)
             spec = PolicySpec(agent.name, "agent", agent, dict(agent.env_kwargs))
         base, k = spec.name, 2

@@ -12,7 +12,7 @@ from agents.rundir import read_timing
 from drill_env import ENV_ID, RIG_ENV_ID
 
 #: Where the shipped agents live (one loadable folder each).
-PRETRAINED = Path(__file__).resolve().parents[1] / "pretrained"
+PRETRAINED = Path(__file__).resolve().parents[2] / "agents" / "pretrained"
 #: Folder names of the training-seed runs: ``<algo>_seed<k>``.
 SEED_RUN_RE = re.compile(r"^(?P<algo>[A-Za-z0-9][A-Za-z0-9_-]*?)_seed(?P<seed>\d+)$")
 #: A README that says the agent was warm-started: in its title, or as a bold statement.

@@ -194,3 +194,26 @@ def test_fewer_than_three_seeds_have_no_interval():
     board = {"v0": {"best_baseline": [], "rows": []}, "rig": {"nominal": {"best_baseline": [], "rows": []},
              "randomized": {"policies": []}}, "policies": [], "seeds": one, "wobs": wobs}
     assert any("[n/a]" in ln for ln in B.headline(board))
+
+
+# --------------------------------------------------------------------------------------------------
+# 14c: an unknown --policy lists what there is and the likely meant one
+
+
+@pytest.mark.parametrize(("name", "meant"), [("cmaes_v0", "did you mean agents/pretrained/cmaes_v0?"),
+                                             ("PI", "did you mean pi?"), ("softsped", "did you mean softspeed?")])
+def test_unknown_policy_lists_baselines_and_shipped_agents(name, meant):
+    import contextlib
+
+    with contextlib.chdir(ROOT):
+        p = evaluate_cli("--policy", name, "--t-end", "1", "--no-plots")
+    line = one_line(p.stderr)
+    assert p.returncode == 2 and meant in line
+    assert "baselines: pi, dynwob" in line and "shipped agents: agents/pretrained/cmaes_rig" in line
+
+
+def test_the_scoreboard_finds_the_shipped_agents():
+    from evaluation.scoreboard.discover import PRETRAINED, shipped_agents
+
+    assert PRETRAINED == ROOT / "agents" / "pretrained"
+    assert "cmaes_v0" in [d.name for d in shipped_agents()]
