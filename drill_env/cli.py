@@ -150,10 +150,12 @@ def sigterm_as_interrupt():
 
 
 def guarded_main(prog: str, fn, *args, interrupted: str = "interrupted; nothing saved") -> int:
-    """``fn(*args)`` as a CLI's main: a CLIError is one error line (exit 2), a KeyboardInterrupt one line
-    (exit 130); anything else propagates."""
+    """``fn(*args)`` as a CLI's main: a CLIError is one error line (exit 2), a KeyboardInterrupt -- Ctrl-C or
+    SIGTERM (:func:`sigterm_as_interrupt`), the project's one interrupt path -- one line (exit 130); anything
+    else propagates."""
     try:
-        return fn(*args)
+        with sigterm_as_interrupt():
+            return fn(*args)
     except CLIError as exc:
         print_error(prog, str(exc))
         return EXIT_BAD_INPUT

@@ -178,12 +178,15 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Every error is one line ``python -m drill_env.simulate: error: ...`` on stderr, with no traceback.
     """
+    from .cli import sigterm_as_interrupt
+
     try:
-        code = _main(argv)
-        sys.stdout.flush()  # a reader that closed early (``| head``) shows here, not at the interpreter's exit
+        with sigterm_as_interrupt():  # SIGTERM stops as Ctrl-C does (the project's one interrupt path)
+            code = _main(argv)
+            sys.stdout.flush()  # a reader that closed early (``| head``) shows here, not at the interpreter's exit
         return code
     except KeyboardInterrupt:  # anywhere, the first imports of the CLI helpers included
-        print(f"{PROG}: error: interrupted; nothing was written", file=sys.stderr)
+        print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
         return 130  # drill_env.cli.EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader took what it wanted: stop quietly, as a tool killed by SIGPIPE does
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush

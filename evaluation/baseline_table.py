@@ -149,11 +149,10 @@ def check_env_kwargs(env_id: str, kw: dict) -> None:
 
 
 def main(argv=None, prog: str = PROG) -> int:
-    from drill_env.cli import guarded_main, sigterm_as_interrupt
+    from drill_env.cli import guarded_main
 
     args = build_parser(prog).parse_args(argv)
-    with sigterm_as_interrupt():
-        return guarded_main(prog, _run, args, prog, interrupted="interrupted; nothing written")
+    return guarded_main(prog, _run, args, prog, interrupted="interrupted; nothing written")
 
 
 def _run(args, prog: str) -> int:

@@ -246,6 +246,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     """The CLI; returns the exit code (0 ok, 1 run failed, 2 bad arguments, 130 interrupted)."""
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(_join_negative_ranges(argv))
+    with sigterm_as_interrupt():  # SIGTERM stops as Ctrl-C does, from the start (the one interrupt path)
+        return _run(args, argv)
+
+
+def _run(args, argv: list[str]) -> int:
     extra = {"command": " ".join([PROG, *argv])}
     try:
         config, folder, result = _prepare(args, extra)
@@ -259,34 +264,33 @@ def main(argv: Sequence[str] | None = None) -> int:
     what = "" if config.baseline == "pi" else f" of {config.baseline} ({config.axes[0]} x {config.axes[1]}, vector env)"
     print(f"sweep{what}: {len(config.panels)} panels x {config.kp.n} x {config.ki.n} = {config.n_points} "
           f"simulations of {config.t_end:g} s, backend {args.backend} -> {out}", file=sys.stderr)
-    with sigterm_as_interrupt():
+    try:
+        result = run_sweep(config, backend=args.backend, ray_address=args.ray_address,
+                           ray_num_cpus=args.ray_num_cpus, progress=not args.no_progress,
+                           on_chunk=folder.append, resume=result)
+    except (ValueError, ImportError) as exc:
+        print_error(PROG, str(exc).splitlines()[0])
+        return EXIT_BAD_INPUT
+    except Exception as exc:  # noqa: BLE001 -- e.g. the Ray cluster cannot be reached or reached no task
+        if args.backend != "ray" and not isinstance(exc, (OSError, RuntimeError)):
+            raise
+        print_error(PROG, f"{type(exc).__name__}: {exc}".splitlines()[0])
+        return EXIT_FAILED
+    finally:
+        folder.close()
+    if result.n_done == result.n_resumed and (result.interrupted or result.error):
+        print_error(PROG, f"{result.error or 'interrupted'} before any point finished; {out} is unchanged")
+        return EXIT_FAILED if result.error else EXIT_INTERRUPTED
+    try:
         try:
-            result = run_sweep(config, backend=args.backend, ray_address=args.ray_address,
-                               ray_num_cpus=args.ray_num_cpus, progress=not args.no_progress,
-                               on_chunk=folder.append, resume=result)
-        except (ValueError, ImportError) as exc:
-            print_error(PROG, str(exc).splitlines()[0])
-            return EXIT_BAD_INPUT
-        except Exception as exc:  # noqa: BLE001 -- e.g. the Ray cluster cannot be reached or reached no task
-            if args.backend != "ray" and not isinstance(exc, (OSError, RuntimeError)):
-                raise
-            print_error(PROG, f"{type(exc).__name__}: {exc}".splitlines()[0])
-            return EXIT_FAILED
-        finally:
-            folder.close()
-        if result.n_done == result.n_resumed and (result.interrupted or result.error):
-            print_error(PROG, f"{result.error or 'interrupted'} before any point finished; {out} is unchanged")
-            return EXIT_FAILED if result.error else EXIT_INTERRUPTED
-        try:
-            try:
-                summary = folder.finish(result, plots=not args.no_plots)
-            except KeyboardInterrupt:  # a second Ctrl-C while plotting: keep the data, skip the figures
-                result.interrupted = True
-                summary = folder.finish(result, plots=False)
-        except OSError as exc:
-            print_error(PROG, f"cannot write the results in {out}: {exc} (the points that finished are in "
-                              f"{out / CSV_NAME}; --resume carries on)")
-            return EXIT_FAILED
+            summary = folder.finish(result, plots=not args.no_plots)
+        except KeyboardInterrupt:  # a second Ctrl-C while plotting: keep the data, skip the figures
+            result.interrupted = True
+            summary = folder.finish(result, plots=False)
+    except OSError as exc:
+        print_error(PROG, f"cannot write the results in {out}: {exc} (the points that finished are in "
+                          f"{out / CSV_NAME}; --resume carries on)")
+        return EXIT_FAILED
     print(format_table(summary))
     print(f"{result.n_done}/{result.done.size} simulations in {result.wall_s:.1f} s "
           f"({summary['per_sim_ms'] or float('nan'):.2f} ms each), {result.n_failed} failed; "

@@ -217,3 +217,65 @@ def test_the_scoreboard_finds_the_shipped_agents():
 
     assert PRETRAINED == ROOT / "agents" / "pretrained"
     assert "cmaes_v0" in [d.name for d in shipped_agents()]
+
+
+# --------------------------------------------------------------------------------------------------
+# 15: SIGTERM is Ctrl-C for every CLI (drill_env.cli.sigterm_as_interrupt): one line, exit 130
+
+
+def test_scoreboard_sigterm_is_one_line_and_130(tmp_path):
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    err = tmp_path / "err"
+    with open(err, "w") as fh:
+        proc = subprocess.Popen([sys.executable, "-m", "evaluation.scoreboard", "--quick", "--baselines", "pi",
+                                 "--agents", "agents/pretrained/cmaes_v0", "--out", str(tmp_path / "o")],
+                                cwd=ROOT, stdout=subprocess.DEVNULL, stderr=fh,
+                                env={**os.environ, "PYTHONPATH": str(ROOT)})
+        try:
+            deadline = time.time() + 120
+            while "DrillString-v0:" not in err.read_text() and time.time() < deadline and proc.poll() is None:
+                time.sleep(0.2)  # the episodes of (a) have started
+            proc.send_signal(signal.SIGTERM)
+            proc.wait(timeout=60)
+        finally:
+            if proc.poll() is None:
+                proc.kill()
+    assert proc.returncode == 130, err.read_text()
+    assert err.read_text().rstrip().endswith("python -m evaluation.scoreboard: interrupted; nothing written")
+
+
+def _sigterm_self(*a, **k):
+    import os
+    import signal
+
+    os.kill(os.getpid(), signal.SIGTERM)
+    raise AssertionError("SIGTERM did not interrupt")
+
+
+@pytest.mark.parametrize("cli", ["evaluate", "train", "scoreboard", "table", "sweep", "simulate"])
+def test_every_cli_takes_sigterm_as_ctrl_c(cli, monkeypatch, tmp_path):
+    """The work of each CLI receives SIGTERM: the CLI prints one line and exits 130 (not 143, no message)."""
+    import agents.cli
+    import agents.direct.cli
+    import baselines.sweep.cli
+    import drill_env.simulate_cli
+    import evaluation.baseline_table
+    import evaluation.cli
+    import evaluation.scoreboard.cli
+
+    mains = {"evaluate": (evaluation.cli, "run", evaluation.cli.main, ["--policy", "pi"]),
+             "train": (agents.direct.cli, "train", agents.cli.main,
+                       ["--algo", "cmaes", "--run-dir", str(tmp_path / "r")]),
+             "scoreboard": (evaluation.scoreboard.cli, "run", evaluation.scoreboard.cli.main, []),
+             "table": (evaluation.baseline_table, "_run", evaluation.baseline_table.main, []),
+             "sweep": (baselines.sweep.cli, "_prepare", baselines.sweep.cli.main, ["--out", str(tmp_path / "s")]),
+             "simulate": (drill_env.simulate_cli, "run_cli", drill_env.simulate_cli.main, [])}
+    module, work, main, argv = mains[cli]
+    monkeypatch.setattr(module, work, _sigterm_self)
+    p = run_main(main, *argv)
+    assert p.returncode == 130 and "interrupted" in one_line(p.stderr), p.stderr
