@@ -32,7 +32,8 @@ Files written to ``--out``:
   (the paper's stability regions, as the fraction of grid points), the grid and the wall time; ``finished``
   is false while the sweep runs and in the summary of a killed one. It never holds NaN (a non-finite
   number is null);
-* ``fig7_constant_wob.png`` -- one contour map per WOB at constant WOB (Figure 7), levels J = 10..50 %;
+* ``fig7_constant_wob.png`` -- one contour map per WOB at constant WOB (Figure 7), levels J = 10..50 % (a softspeed
+  or ztorque sweep: ``<baseline>_constant_wob.png`` and ``<baseline>_constant_vs_dynamic_wob.png``);
 * ``fig11_12_dynamic_wob.png`` -- constant versus dynamic WOB side by side (Figures 11 and 12), when a
   non-zero K_w is given.
 

@@ -6,6 +6,7 @@ matplotlib is imported inside the functions (Agg, no display).
 from __future__ import annotations
 
 import math
+import textwrap
 from collections.abc import Mapping
 from pathlib import Path
 
@@ -17,14 +18,27 @@ from .result import CONTOUR_LEVELS, SweepResult
 FIG_CONSTANT = "fig7_constant_wob.png"
 FIG_DYNAMIC = "fig11_12_dynamic_wob.png"
 #: Every figure name a sweep can write (the stale ones of an older run are removed from ``--out``).
-FIGURE_NAMES = (FIG_CONSTANT, FIG_DYNAMIC)
+#: The other baselines' maps are named by the baseline (they are not the paper's Figures 7, 11 and 12).
+SWEPT_BASELINES = ("pi", "softspeed", "ztorque")
+
+
+def _names(baseline: str) -> tuple[str, str]:
+    """(constant-WOB figure, constant-versus-dynamic figure) of a sweep of ``baseline``."""
+    if baseline == "pi":
+        return FIG_CONSTANT, FIG_DYNAMIC
+    return f"{baseline}_constant_wob.png", f"{baseline}_constant_vs_dynamic_wob.png"
+
+
+#: every figure name a sweep may write (a later run of another baseline removes the older ones)
+FIGURE_NAMES = tuple(n for b in SWEPT_BASELINES for n in _names(b))
 
 __all__ = ["plot_maps", "figure_names", "FIG_CONSTANT", "FIG_DYNAMIC", "FIGURE_NAMES"]
 
 
 def figure_names(config: SweepConfig) -> list[str]:
     """The figures :func:`plot_maps` writes for this configuration."""
-    return [FIG_CONSTANT, FIG_DYNAMIC] if config.has_dynamic else [FIG_CONSTANT]
+    const, dyn = _names(config.baseline)
+    return [const, dyn] if config.has_dynamic else [const]
 
 
 def _draw_panel(ax, result: SweepResult, panel: int, vmax: float):
@@ -103,10 +117,13 @@ def plot_maps(result: SweepResult, out: Path, paths: Mapping[str, Path] | None =
     _colorbar(fig, drawn, axes[: len(const)])
     what = {"pi": "the PI gains", "softspeed": "the SoftSpeed detuning factors",
             "ztorque": "the Z-Torque impedance and high-pass factors"}[cfg.baseline]
-    fig.suptitle(f"Deviation index J [%] over {what}, {cfg.rpm:g} rpm, constant WOB"
-                 "\n(cf. paper Figure 7); contours J = 10, 20, 30, 40, 50 %")
-    fig.savefig(target(FIG_CONSTANT), dpi=110, format="png")
-    written.append(FIG_CONSTANT)
+    const_name, dyn_name = _names(cfg.baseline)
+    paper = " (cf. paper Figure 7)" if cfg.baseline == "pi" else ""
+    title = (f"Deviation index J [%] over {what}, {cfg.rpm:g} rpm, constant WOB{paper}; "
+             "contours J = 10, 20, 30, 40, 50 %")
+    fig.suptitle(textwrap.fill(title, width=int(10 * 6.0 * ncols)))  # ~10 characters per inch: never clipped
+    fig.savefig(target(const_name), dpi=110, format="png")
+    written.append(const_name)
     if cfg.has_dynamic:
         pairs = [(i, i + 1) for i, p in enumerate(panels) if p.kw_kns == 0 and i + 1 < len(panels)
                  and panels[i + 1].kw_kns > 0 and panels[i + 1].wob_kn == p.wob_kn]
@@ -117,7 +134,8 @@ def plot_maps(result: SweepResult, out: Path, paths: Mapping[str, Path] | None =
             drawn.append(_draw_panel(axes[row, 0], result, a, vmax))
             drawn.append(_draw_panel(axes[row, 1], result, b, vmax))
         _colorbar(fig, drawn, axes.ravel())
-        fig.suptitle(f"Constant versus dynamic WOB, J [%], {cfg.rpm:g} rpm (cf. paper Figures 11 and 12)")
-        fig.savefig(target(FIG_DYNAMIC), dpi=110, format="png")
-        written.append(FIG_DYNAMIC)
+        paper = " (cf. paper Figures 11 and 12)" if cfg.baseline == "pi" else f", {cfg.baseline}"
+        fig.suptitle(f"Constant versus dynamic WOB, J [%], {cfg.rpm:g} rpm{paper}")
+        fig.savefig(target(dyn_name), dpi=110, format="png")
+        written.append(dyn_name)
     return written

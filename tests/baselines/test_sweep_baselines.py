@@ -36,7 +36,7 @@ def test_ztorque_sweep_files_and_points_equal_vector_env_episodes(tmp_path, caps
     assert panel["optimum"]["J"] == rows["J"][k] and panel["law"] == "eq6" and "paper" not in panel
     assert panel["optimum"]["impedance_factor"] == rows["impedance_factor"][k]
     assert set(panel["grid"]) == {"impedance_factor", "highpass_factor"}
-    assert (out / "fig7_constant_wob.png").stat().st_size > 10_000
+    assert (out / "ztorque_constant_wob.png").stat().st_size > 10_000 and not (out / "fig7_constant_wob.png").exists()
     assert "impedance_factor*" in capsys.readouterr().out
     # each point is an episode of that policy through the vector env, as baselines.table / evaluate score it
     fz, fc = rows["impedance_factor"], rows["highpass_factor"]
@@ -86,3 +86,30 @@ def test_bad_baseline_sweep_input_is_one_line_before_any_work(tmp_path, argv, fr
     lines = p.stderr.strip().splitlines()
     assert len(lines) == 1 and fragment in lines[0], p.stderr
     assert not (out / "sweep.csv").exists()
+
+
+def test_softspeed_maps_are_named_by_baseline_with_the_whole_title(tmp_path, monkeypatch):
+    """Issue 21 item 16b: not fig7_constant_wob.png (the paper's PI figure), and a suptitle inside the figure."""
+    from matplotlib.figure import Figure
+
+    seen = []
+    real = Figure.savefig
+
+    def keep(fig, *a, **k):
+        seen.append(fig)
+        return real(fig, *a, **k)
+
+    monkeypatch.setattr(Figure, "savefig", keep)
+    out = tmp_path / "ss"
+    assert main(["--baseline", "softspeed", "--wob-kn", "120", "--impedance-factor", "1:2:2",
+                 "--frequency-factor", "0.5:1:2", "--t-end", "2", "--law", "eq6", "--out", str(out),
+                 "--no-progress"]) == 0
+    names = sorted(p.name for p in out.glob("*.png"))
+    assert names == ["softspeed_constant_wob.png"]
+    assert json.loads((out / "summary.json").read_text())["files"]["figures"] == names
+    fig = seen[0]
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+
+    renderer = FigureCanvasAgg(fig).get_renderer()
+    box = fig._suptitle.get_window_extent(renderer)
+    assert box.x0 >= 0 and box.x1 <= fig.bbox.width and "Figure 7" not in fig._suptitle.get_text()
