@@ -16,8 +16,10 @@ from hypothesis import strategies as st
 
 from drill_env.params import LIMITS
 
-#: flags never fuzzed: they would reach outside the test (a Ray cluster, a GPU, imported modules, --help)
-SKIP = {"help", "backend", "ray_address", "ray_cpus", "ray_num_cpus", "device", "gym_packages", "torch_threads", "scoreboard"}
+#: flags never fuzzed: they would reach outside the test (a Ray cluster, a GPU, imported modules, --help, the
+#: scoreboard's real work behind evaluate.py --scoreboard)
+SKIP = {"help", "backend", "ray_address", "ray_cpus", "ray_num_cpus", "device", "gym_packages", "torch_threads",
+        "scoreboard"}
 
 
 class Reached(BaseException):
