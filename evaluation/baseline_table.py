@@ -181,7 +181,8 @@ def _run(args, prog: str) -> int:
         wobs = sorted({*args.wob_kn, *([120.0] if rig else [])})  # the rig rows take the 120 kN panel's
         swept = [swept_parameters(f, args.rpm, args.t_end, wobs) for f in args.from_sweeps]
     except (OSError, ValueError, KeyError, TypeError, AttributeError) as exc:
-        raise CLIError(f"--from-sweeps: {exc}".splitlines()[0]) from None
+        msg = str(exc) if str(exc).startswith("--from-sweeps") else f"--from-sweeps: {exc}"
+        raise CLIError(msg.splitlines()[0]) from None
     out = check_output_dir(args.out, "--out", create=True)
 
     def extra_rows(env_id: str, kw: dict, wob: float, **more) -> list[dict]:
