@@ -186,7 +186,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             sys.stdout.flush()  # a reader that closed early (``| head``) shows here, not at the interpreter's exit
         return code
     except KeyboardInterrupt:  # anywhere, the first imports of the CLI helpers included
-        print(f"{PROG}: interrupted; nothing written", file=sys.stderr)
+        print(f"{PROG}: error: interrupted; nothing was written", file=sys.stderr)
         return 130  # drill_env.cli.EXIT_INTERRUPTED
     except BrokenPipeError:  # the reader took what it wanted: stop quietly, as a tool killed by SIGPIPE does
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # no second error at exit's flush
