@@ -84,8 +84,10 @@ def unknown_policy(name: str) -> str:
     meant = meant or difflib.get_close_matches(name, [*BASELINES, *shipped], n=1)
     meant = [display_path(PRETRAINED / m) if m in shipped else m for m in meant]
     hint = f"did you mean {meant[0]}? " if meant else ""
-    return (f"--policy {name!r}: no such baseline, model file or run folder; {hint}baselines: {', '.join(BASELINES)}"
-            f"; shipped agents: {', '.join(display_path(PRETRAINED / d) for d in shipped) or 'none'}")
+    agents = f"shipped agents: {', '.join(display_path(PRETRAINED / d) for d in shipped) or 'none'}"
+    if "/" in name or Path(name).suffix:  # a path: not a baseline name
+        return f"no such model file or run folder {name!r}; {hint}{agents}"
+    return f"no such baseline, model file or run folder {name!r}; {hint}baselines: {', '.join(BASELINES)}; {agents}"
 
 
 def resolve_policies(names: list[str], device: str) -> list[PolicySpec]:
