@@ -178,9 +178,12 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     Every error is one line ``python -m drill_env.simulate: error: ...`` on stderr, with no traceback.
     """
+    from .cli import sigterm_as_interrupt
+
     try:
-        code = _main(argv)
-        sys.stdout.flush()  # a reader that closed early (``| head``) shows here, not at the interpreter's exit
+        with sigterm_as_interrupt():  # SIGTERM stops as Ctrl-C does (the project's one interrupt path)
+            code = _main(argv)
+            sys.stdout.flush()  # a reader that closed early (``| head``) shows here, not at the interpreter's exit
         return code
     except KeyboardInterrupt:  # anywhere, the first imports of the CLI helpers included
         print(f"{PROG}: error: interrupted; nothing was written", file=sys.stderr)
