@@ -111,6 +111,13 @@ MEASUREMENT_REL = 0.01
 GUARD_TAU_S = 0.2
 #: The guard's floor, rpm: a margin above zero for what (G) neglects (the mass coupling to node 1, damping).
 DEFAULT_MIN_TABLE_RPM = 5.0
+#: Bound on the bit-torque offset d, in units of a2 WOB (the rig's friction is off by at most +-15 %).
+OFFSET_BOUND = 0.5
+#: (R): an estimated bit speed above RUNAWAY_FRAC w_ref, or a string torque on the bit above RUNAWAY_FRAC a2 WOB,
+#: is outside the physical range; the estimate restarts from the measurements.
+RUNAWAY_FRAC = 3.0
+#: (C): the drive never pushes the table above TABLE_CEILING_FRAC w_ref.
+TABLE_CEILING_FRAC = 3.0
 #: Weight on the speeds the cost (2) does not name (keeps the Riccati problem regular).
 SPEED_REGULARISATION = 1e-6
 
@@ -426,6 +433,8 @@ class ObserverLQRPolicy(SurfacePolicy):
             self._hist = np.zeros((n, nd + 1))  # applied torque at the start of each of the last ticks
             self._hist_end = np.zeros((n, nd + 1))  # ... and at their end
             self._coeff_rows = np.full((n, 3), np.nan)
+            self._angle0 = np.zeros(n)  # the angle error at the episode's start, rad
+            self.resets = np.zeros(n, dtype=int)  # restarts of the estimate by (R) since the policy was built
         if not rows.any():
             return
         for b in np.flatnonzero(rows):
@@ -435,17 +444,35 @@ class ObserverLQRPolicy(SurfacePolicy):
             cf = self._coeffs(float(s.wob_ref[b]))
             if cf is not None:
                 self._coeff_rows[b] = cf
-        m = self.model.n
-        x0 = -s.angle_error[rows]
-        e0 = s.omega_table[rows] - s.omega_ref[rows]
-        z = np.zeros((int(rows.sum()), nz))
-        z[:, :m] = x0[:, None]  # the paper's start: free rotation, untwisted
-        z[:, m:2 * m] = e0[:, None]
-        self._z[rows] = z
-        self._stuck[rows] = False
+        self._angle0[rows] = s.angle_error[rows]  # the integral action counts from the episode's start
+        self._z[rows], self._stuck[rows] = self.prior(s, rows)
         self._applied[rows] = s.torque[rows]
         self._hist[rows] = s.torque[rows, None]
         self._hist_end[rows] = s.torque[rows, None]
+
+    def prior(self, s: Surface, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(z, stuck) of ``rows`` from the surface measurements alone, (P) of the module docstring."""
+        md = self.model
+        m = md.n
+        x0 = -(s.angle_error[rows] - self._angle0[rows])
+        e0 = s.omega_table[rows] - s.omega_ref[rows]
+        z = np.zeros((int(rows.sum()), 2 * m + 1))
+        z[:, :m] = x0[:, None]  # free rotation at the table's speed ...
+        z[:, m:2 * m] = e0[:, None]
+        t0 = s.torque[rows]
+        wound = t0 > 0.0  # ... twisted to carry the measured table torque (none at the paper's start: untwisted)
+        stuck = np.zeros(z.shape[0], dtype=bool)
+        if wound.any():
+            z[wound, :m] += t0[wound, None] * md.static_twist[None, :]
+            # the bit held if the string carries more than the slipping bit at the table's speed would resist
+            # (and no more than a2 WOB can hold)
+            coeffs = None if self.friction_source != "table2" else self._coeff_rows[rows]
+            a1, a2, beta = friction(s.wob[rows], coeffs)
+            w_t = np.maximum(s.omega_table[rows], 0.0)
+            slip = (a1 + (a2 - a1) * np.exp(-beta * w_t)) * s.wob[rows]
+            stuck = wound & (t0 > slip) & (t0 <= a2 * s.wob[rows])
+            z[stuck, md.i_bit_speed] = -s.omega_ref[rows][stuck]
+        return z, stuck
 
     def _law_coeffs(self):
         return None if self.friction_source != "table2" else self._coeff_rows
@@ -476,7 +503,7 @@ class ObserverLQRPolicy(SurfacePolicy):
 
     def _correct(self, s: Surface) -> None:
         md = self.model
-        y0 = -s.angle_error - self._z[:, 0]
+        y0 = -(s.angle_error - self._angle0) - self._z[:, 0]
         y1 = (s.omega_table - s.omega_ref) - self._z[:, md.n]
         nu = np.stack([y0, y1], axis=1)
         gain = np.where(self._stuck[:, None, None], self._l_stick, self._l_slip) if self._stuck.any() else self._l_slip
@@ -485,6 +512,15 @@ class ObserverLQRPolicy(SurfacePolicy):
         ts = md.k_bit * (self._z[:, md.n - 2] - self._z[:, md.n - 1])
         self._stuck &= ts <= a2 * s.wob
         self._z[self._stuck, md.i_bit_speed] = -s.omega_ref[self._stuck]
+        # the offset stands for a friction law off by the rig's +-15 %: bounded by OFFSET_BOUND a2 WOB
+        lim = OFFSET_BOUND * a2 * s.wob / (md.impedance * s.omega_ref)
+        self._z[:, md.i_offset] = np.clip(self._z[:, md.i_offset], -lim, lim)
+        # an estimate outside the physical range (R) starts again from the measurements (P)
+        w_b = self._z[:, md.i_bit_speed] + s.omega_ref
+        lost = ~np.isfinite(self._z).all(axis=1) | (w_b > RUNAWAY_FRAC * s.omega_ref) | (np.abs(ts) > RUNAWAY_FRAC * a2 * s.wob)
+        if lost.any():
+            self._z[lost], self._stuck[lost] = self.prior(s, lost)
+            self.resets += lost
 
     def _actuate(self, cmd: np.ndarray) -> np.ndarray:
         """The nominal top drive: applied torque at the end of the tick under the held command (lag + slew)."""
@@ -527,13 +563,21 @@ class ObserverLQRPolicy(SurfacePolicy):
         omega_t = z[:, md.n] + s.omega_ref
         return string_torque + md.inertia_table_node * (self.min_table_speed - omega_t) / GUARD_TAU_S
 
+    def ceiling(self, s: Surface, z: np.ndarray) -> np.ndarray:
+        """The most table torque that keeps the table below ``TABLE_CEILING_FRAC`` w_ref, (C): N m."""
+        md = self.model
+        string_torque = np.clip(md.k_table * (z[:, 0] - z[:, 1]), 0.0, self._fr[1] * s.wob)
+        omega_t = z[:, md.n] + s.omega_ref
+        return string_torque + md.inertia_table_node * (TABLE_CEILING_FRAC * s.omega_ref - omega_t) / GUARD_TAU_S
+
     def control(self, s: Surface):
         md = self.model
         self._fr = friction(s.wob, self._law_coeffs())  # eq. (6) at the measured WOB, for this tick
         self._correct(s)
         self._wob_now, self._wref_now = s.wob, s.omega_ref
         z, _ = self.estimate()
-        cmd = np.clip(np.maximum(self.feedback(s, z), self.guard(s, z)), 0.0, self.torque_max)
+        cmd = np.clip(np.minimum(np.maximum(self.feedback(s, z), self.guard(s, z)), self.ceiling(s, z)), 0.0,
+                      self.torque_max)
         start = self._applied.copy()
         end = self._actuate(cmd)
         self._applied = end
