@@ -92,6 +92,8 @@ from drill_env.params import (
     friction_eq6,
 )
 
+from drill_env.startup import check_startup
+
 from .impedance import characteristic_impedance
 from .policies import Surface, SurfacePolicy, check_param
 
@@ -350,6 +352,7 @@ class ObserverLQRPolicy(SurfacePolicy):
                  observer_ratio=DEFAULT_KNOBS["observer_ratio"], kw=DEFAULT_KNOBS["kw"], *,
                  friction_source: str = "eq6", torque_lag_s: float = 0.0, torque_slew_knm_s: float = math.inf,
                  sensor_delay_ticks: int = 0, min_table_rpm: float | None = DEFAULT_MIN_TABLE_RPM,
+                 startup: str = "on_bottom",
                  string: DrillString | None = None, **kwargs: Any):
         self.string = string or DrillString()
         kwargs.setdefault("inertia_table", self.string.inertia_table)
@@ -359,6 +362,7 @@ class ObserverLQRPolicy(SurfacePolicy):
         if friction_source not in ("eq6", "table2"):
             raise ValueError(f"friction_source = {friction_source!r} is not allowed; allowed: 'eq6', 'table2'")
         self.friction_source = friction_source
+        self.startup = check_startup(startup)
         self.torque_lag_s = LIMITS["lag_s"].check("torque_lag_s", torque_lag_s)
         if not (isinstance(torque_slew_knm_s, (int, float)) and torque_slew_knm_s > 0.0):
             raise ValueError(f"torque_slew_knm_s = {torque_slew_knm_s!r} is out of range; allowed: (0, inf]")
@@ -375,7 +379,7 @@ class ObserverLQRPolicy(SurfacePolicy):
     @classmethod
     def for_env(cls, env, **params: Any):
         cfg = env.unwrapped.config
-        for k in ("friction_source", "torque_lag_s", "torque_slew_knm_s", "sensor_delay_ticks"):
+        for k in ("friction_source", "torque_lag_s", "torque_slew_knm_s", "sensor_delay_ticks", "startup"):
             params.setdefault(k, getattr(cfg, k))
         return super().for_env(env, **params)
 
@@ -444,7 +448,8 @@ class ObserverLQRPolicy(SurfacePolicy):
             cf = self._coeffs(float(s.wob_ref[b]))
             if cf is not None:
                 self._coeff_rows[b] = cf
-        self._angle0[rows] = s.angle_error[rows]  # the integral action counts from the episode's start
+        if self.startup == "off_bottom":  # the integral action counts from the episode's start
+            self._angle0[rows] = s.angle_error[rows]
         self._z[rows], self._stuck[rows] = self.prior(s, rows)
         self._applied[rows] = s.torque[rows]
         self._hist[rows] = s.torque[rows, None]
@@ -460,7 +465,8 @@ class ObserverLQRPolicy(SurfacePolicy):
         z[:, :m] = x0[:, None]  # free rotation at the table's speed ...
         z[:, m:2 * m] = e0[:, None]
         t0 = s.torque[rows]
-        wound = t0 > 0.0  # ... twisted to carry the measured table torque (none at the paper's start: untwisted)
+        # ... untwisted at the paper's start; after the off-bottom start-up twisted to carry the measured torque
+        wound = (t0 > 0.0) & (self.startup == "off_bottom")
         stuck = np.zeros(z.shape[0], dtype=bool)
         if wound.any():
             z[wound, :m] += t0[wound, None] * md.static_twist[None, :]
