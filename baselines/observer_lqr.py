@@ -91,7 +91,6 @@ from drill_env.params import (
     Limit,
     friction_eq6,
 )
-
 from drill_env.startup import check_startup
 
 from .impedance import characteristic_impedance
@@ -116,8 +115,8 @@ DEFAULT_MIN_TABLE_RPM = 5.0
 #: Bound on the bit-torque offset d, in units of a2 WOB (the rig's friction is off by at most +-15 %).
 OFFSET_BOUND = 0.5
 #: (R): an estimated bit speed above RUNAWAY_FRAC w_ref, or a string torque on the bit above RUNAWAY_FRAC a2 WOB,
-#: is outside the physical range; the estimate restarts from the measurements.
-RUNAWAY_FRAC = 3.0
+#: is outside the physical range (stick-slip peaks are 2-3 w_ref); the estimate restarts from the measurements.
+RUNAWAY_FRAC = 5.0
 #: (C): the drive never pushes the table above TABLE_CEILING_FRAC w_ref.
 TABLE_CEILING_FRAC = 3.0
 #: Weight on the speeds the cost (2) does not name (keeps the Riccati problem regular).
@@ -455,8 +454,9 @@ class ObserverLQRPolicy(SurfacePolicy):
         self._hist[rows] = s.torque[rows, None]
         self._hist_end[rows] = s.torque[rows, None]
 
-    def prior(self, s: Surface, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(z, stuck) of ``rows`` from the surface measurements alone, (P) of the module docstring."""
+    def prior(self, s: Surface, rows: np.ndarray, measured: bool | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(z, stuck) of ``rows`` from the surface measurements alone: the paper's untwisted start, or with
+        ``measured`` (default: off bottom) the wound string of (P) in the module docstring."""
         md = self.model
         m = md.n
         x0 = -(s.angle_error[rows] - self._angle0[rows])
@@ -466,7 +466,7 @@ class ObserverLQRPolicy(SurfacePolicy):
         z[:, m:2 * m] = e0[:, None]
         t0 = s.torque[rows]
         # ... untwisted at the paper's start; after the off-bottom start-up twisted to carry the measured torque
-        wound = (t0 > 0.0) & (self.startup == "off_bottom")
+        wound = (t0 > 0.0) & ((self.startup == "off_bottom") if measured is None else measured)
         stuck = np.zeros(z.shape[0], dtype=bool)
         if wound.any():
             z[wound, :m] += t0[wound, None] * md.static_twist[None, :]
@@ -523,9 +523,10 @@ class ObserverLQRPolicy(SurfacePolicy):
         self._z[:, md.i_offset] = np.clip(self._z[:, md.i_offset], -lim, lim)
         # an estimate outside the physical range (R) starts again from the measurements (P)
         w_b = self._z[:, md.i_bit_speed] + s.omega_ref
-        lost = ~np.isfinite(self._z).all(axis=1) | (w_b > RUNAWAY_FRAC * s.omega_ref) | (np.abs(ts) > RUNAWAY_FRAC * a2 * s.wob)
+        lost = (~np.isfinite(self._z).all(axis=1) | (w_b > RUNAWAY_FRAC * s.omega_ref)
+                | (np.abs(ts) > RUNAWAY_FRAC * a2 * s.wob))
         if lost.any():
-            self._z[lost], self._stuck[lost] = self.prior(s, lost)
+            self._z[lost], self._stuck[lost] = self.prior(s, lost, measured=True)
             self.resets += lost
 
     def _actuate(self, cmd: np.ndarray) -> np.ndarray:

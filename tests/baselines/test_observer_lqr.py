@@ -204,3 +204,101 @@ def test_a_wrong_estimate_cannot_make_the_guard_spin_the_table_up():
         obs, _, _, _, info = env.step(act)
         top = max(top, info["bit_rpm"])
     assert top < 300.0
+
+
+# --- the off-bottom start (drill_env.startup): prior from the first observation, runaway protection ---------
+
+
+def test_off_bottom_prior_is_the_wound_string_of_the_measured_torque():
+    # after the set-down at 140 / 160 kN the bit is held and the string wound up (~35 / 42 rad): the prior
+    # from the first observation finds both; the on-bottom start keeps the paper's untwisted prior
+    for wob_kn in (140.0, 160.0):
+        env = gym.make("DrillString-v0", wob_kn=wob_kn, startup="off_bottom", t_end=2.0)
+        pol = make_baseline("observer-lqr", env)
+        assert pol.startup == "off_bottom"  # for_env reads the env's start
+        obs, info = env.reset(seed=0)
+        pol.predict(obs, episode_start=True)
+        z, stuck = pol.estimate()
+        m = pol.model.n
+        assert info["stuck"] and stuck[0]
+        assert abs(z[0, 0] - z[0, m - 1] - info["twist"]) < 0.05 * info["twist"]
+    on = ObserverLQRPolicy.for_env(gym.make("DrillString-v0", wob_kn=140.0, t_end=2.0))
+    assert on.startup == "on_bottom"
+    s = on.surface(obs[None, :9].astype(np.float64), on.torque_max)
+    on.reset_rows(np.ones(1, dtype=bool), s, 1)
+    assert np.all(on._z[0, :m] == -s.angle_error[0]) and not on._stuck[0]  # untwisted, whatever the torque
+    with pytest.raises(ValueError, match="^startup"):
+        ObserverLQRPolicy(startup="mid_air")
+
+
+def test_table_ceiling_stops_driving_the_table_above_three_times_the_reference():
+    # a feedback that always asks for the full rating: the ceiling (C) stops the drive at 3 w_ref (the string
+    # unwinding can still drag the table faster, at zero drive torque)
+    class _FullTorque(ObserverLQRPolicy):
+        def feedback(self, s, z):
+            return np.full(z.shape[0], 1e9)
+
+    env = gym.make("DrillString-v0", wob_kn=100.0, t_end=15.0)
+    pol = _FullTorque.for_env(env)
+    obs, info = env.reset(seed=0)
+    top, pushed, start = 0.0, 0.0, True
+    for _ in range(1500):
+        act, _ = pol.predict(obs, episode_start=start)
+        start = False
+        obs, _, _, _, info = env.step(act)
+        top = max(top, info["table_rpm"])
+        if info["table_rpm"] > 3.0 * 100.0 * 1.05:
+            pushed = max(pushed, info["torque_table"])
+    assert top > 300.0 and pushed == 0.0  # above the ceiling the drive does not push
+
+
+def test_an_estimate_outside_the_physical_range_restarts_from_the_measurements():
+    env = gym.make("DrillString-v0", wob_kn=120.0, startup="off_bottom", t_end=2.0)
+    pol = make_baseline("observer-lqr", env)
+    obs, _ = env.reset(seed=0)
+    act, _ = pol.predict(obs, episode_start=True)
+    obs, *_ = env.step(act)
+    ib = pol.model.i_bit_speed
+    pol._z[0, ib] = 50.0 * W_REF  # a bit estimate at 5000 rpm
+    pol._stuck[0] = False
+    pol.predict(obs)
+    assert pol.resets[0] == 1 and pol._z[0, ib] + W_REF < 3.0 * W_REF
+    pol._z[0, pol.model.i_offset] = 1e3  # an offset of 1000 T_ref is bounded by OFFSET_BOUND a2 WOB
+    pol.predict(obs)
+    assert abs(pol._z[0, pol.model.i_offset]) * pol.model.impedance * W_REF < 0.51 * 9410.0 * 1.2
+
+
+def test_tuning_cache_key_holds_the_start(tmp_path):
+    grid = {"torque_weight": (0.1,), "integral_weight": (0.01,), "observer_ratio": (0.1,), "kw": (2.0,)}
+    keys = {}
+    for st in ("on_bottom", "off_bottom"):
+        kw = gym.make("DrillString-v0", wob_kn=120.0, t_end=2.0, startup=st).unwrapped.config.as_kwargs()
+        r = tune_observer_lqr(kw, grid=grid, refine=False, cache_path=tmp_path)
+        assert r.settings["env"]["startup"] == st
+        keys[st] = (r.key, r.J)
+    assert keys["on_bottom"][0] != keys["off_bottom"][0] and keys["on_bottom"][1] != keys["off_bottom"][1]
+
+
+def _j_and_top(env, pol):
+    obs, info = env.reset(seed=0)
+    rewards, top, start = [], 0.0, True
+    while True:
+        act, _ = pol.predict(obs, episode_start=start)
+        start = False
+        obs, r, term, trunc, info = env.step(act)
+        rewards.append(r)
+        top = max(top, info["bit_rpm"])
+        if term or trunc:
+            return -np.mean(rewards), top
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("env_id", ["DrillString-v0", "DrillStringRig-v0"])
+@pytest.mark.parametrize("wob_kn", [100.0, 120.0, 140.0, 160.0])
+def test_tuned_observer_lqr_beats_the_paper_pi_off_bottom_without_runaway(env_id, wob_kn):
+    kw = {"randomize": None} if "Rig" in env_id else {}
+    env = gym.make(env_id, wob_kn=wob_kn, startup="off_bottom", **kw)
+    j_pi, _ = _j_and_top(env, make_baseline("pi", env))
+    j_lqr, top = _j_and_top(env, make_baseline("observer-lqr-tuned", env))
+    assert j_lqr < j_pi
+    assert top < 3.0 * 100.0
