@@ -64,6 +64,24 @@ The estimated string torque is bounded by what a held bit can resist, a2 WOB: wi
 the rig's randomization the estimate can go wrong, and an unbounded (G) then spun the table up itself (one
 randomized 160 kN rig episode ran away to 20 000 bit rpm before the bound).
 
+**Start** (``startup``, read from the env by ``for_env``). On the paper's on-bottom start the prior is its
+initial state: free rotation at the measured table speed, untwisted. After the off-bottom start-up
+(:mod:`drill_env.startup`) the string is wound up and the bit slowed or held; the prior (P) is then built
+from the first observation alone: every node at the measured table speed, the static twist that carries the
+measured table torque T_0 down the string (x = x_0 1 + T_0 x_s, K x_s = e_0 - e_n), and the bit held
+(e_n = -w_ref) if T_0 exceeds what the slipping bit of eq. (2) resists at the table's speed and a2 WOB can
+hold it. The integral action then counts from the episode's start (x_0 measured against the first angle
+error): the policy does not catch up the angle the start-up lost (J of eq. 5 sees the bit speed only).
+
+**Runaway protection** (both starts). The offset d is bounded by ``OFFSET_BOUND`` a2 WOB; an estimate with
+the bit above ``RUNAWAY_FRAC`` w_ref or a string torque on the bit above ``RUNAWAY_FRAC`` a2 WOB (R) restarts
+from (P) on the current measurements (``resets`` counts them); and the command never exceeds the ceiling
+
+    T_t <= clip((GJ/L_e)(x_0 - x_1), 0, a2 WOB) + M_00 (3 w_ref - w_t_hat) / tau_g                   (C)
+
+(``TABLE_CEILING_FRAC`` = 3, the env's overspeed cost level): the drive does not push the table above
+3 w_ref (an unwinding string can still drag it faster at zero drive torque).
+
 **WOB**: the dynamic WOB of eq. (4) on the *estimated bit* speed, WOB = WOB_ref + K_w (w_b_hat - w_ref),
 clipped to the env's +-``wob_offset_frac`` WOB_ref (K_w = ``kw`` in kN s/rad; 0 holds WOB_ref). It lowers
 the WOB, and with it a2 WOB, while the bit is stuck or slow.
