@@ -301,7 +301,8 @@ _RIG_NOISE = pytest.mark.xfail(strict=True, reason="the rig's sensor noise: J_st
 @pytest.mark.slow
 @pytest.mark.parametrize("env_id,wob_kn", [
     *[("DrillString-v0", w) for w in (100.0, 120.0, 140.0, 160.0)],
-    pytest.param("DrillStringRig-v0", 100.0, marks=_RIG_NOISE), pytest.param("DrillStringRig-v0", 120.0, marks=_RIG_NOISE),
+    pytest.param("DrillStringRig-v0", 100.0, marks=_RIG_NOISE),
+    pytest.param("DrillStringRig-v0", 120.0, marks=_RIG_NOISE),
     ("DrillStringRig-v0", 140.0), ("DrillStringRig-v0", 160.0)])
 def test_tuned_observer_lqr_beats_the_paper_pi_off_bottom_without_runaway(env_id, wob_kn):
     kw = {"randomize": None} if "Rig" in env_id else {}
