@@ -92,10 +92,14 @@ class BatchEvaluator:
             self._env.close()
             self._env = None
 
-    def evaluate(self, params: np.ndarray, seeds: list[int], stop=None) -> EvalResult:
+    def evaluate(self, params: np.ndarray, seeds: list[int], stop=None, actor=None) -> EvalResult:
         """J (and penalties) of every candidate (rows of ``params``, shape (C, P)) on every scenario, all in one
         vector env; scenario s is reset with seed ``seeds[s]`` for every candidate. ``stop()`` is polled
-        every 100 ticks; True raises :class:`Interrupted`."""
+        every 100 ticks; True raises :class:`Interrupted`.
+
+        ``actor`` (default: the direct policy of the spec) replaces the policy: ``actor.start(env, n)`` gives
+        the per-row state after the resets, ``actor.act(k, rows, obs, state)`` the actions (n, 2) at tick k
+        (``rows``: each row's parameters) -- e.g. :mod:`evaluation.optimal`'s feed-forward on any policy."""
         t0 = time.perf_counter()
         params = np.atleast_2d(np.asarray(params, dtype=np.float64))
         c, s_n = params.shape[0], len(self.spec.scenarios)
@@ -116,7 +120,7 @@ class BatchEvaluator:
             ref_power[mask] = (u.wob_ref * w_ref)[mask]
         cfg = self.policy
         n_ticks = int(u.max_episode_steps)
-        hist = new_history(cfg, n)
+        hist = new_history(cfg, n) if actor is None else actor.start(env, n)
         sum_e = np.zeros(n)
         e_last = np.zeros(n)
         live = np.ones(n, dtype=bool)
@@ -129,7 +133,7 @@ class BatchEvaluator:
         for k in range(n_ticks):
             if stop is not None and k % 100 == 0 and stop():
                 raise Interrupted
-            a = act(cfg, rows, obs, hist)
+            a = act(cfg, rows, obs, hist) if actor is None else actor.act(k, rows, obs, hist)
             if rate is not None:
                 if prev is not None:
                     rate += np.where(live[:, None], np.abs(a.astype(np.float64) - prev), 0.0)
