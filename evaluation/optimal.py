@@ -17,7 +17,8 @@ BatchEvaluator`: candidates as rows of one native vector env):
    piecewise-linear offsets of the two actions on the knots :data:`KNOTS_S` (zero at the last, 5 s, and
    after), a = clip(a_policy + offset, -1, 1) -- then the env's map (torque 0..T_max, WOB_ref (1 + frac a))
    and actuators -- optimised by CMA-ES with the feedback part fixed. All-zero knots are the feedback policy
-   itself, bit for bit.
+   itself, bit for bit. The search's fitness is the first :data:`REFINE_HORIZON_S` (J there, and no less ROP
+   there than the feedback policy's own); its :data:`VERIFY` best candidates are then run on the full episode.
 
 The best feasible candidate ever evaluated is J*: the search never returns worse than its best start. **J* is
 an upper bound on the true optimum** (the best J found by a finite search, not a proof of optimality).
@@ -65,6 +66,10 @@ ROP_WEIGHT = 10.0
 SPECIALIST_SHARE = 0.25
 SIGMA_SPECIALIST = 0.02
 SIGMA_KNOTS = 0.15
+#: The refinement's search horizon (s): its knots end at 5 s and the feedback has settled by then; the
+#: :data:`VERIFY` best are then run on the full episode (J* counts full-episode evaluations only).
+REFINE_HORIZON_S = 20.0
+VERIFY = 12
 CODE_FILES = ("evaluation/optimal.py", "agents/direct/evaluator.py", "agents/direct/features.py",
               "agents/direct/policy.py")
 
@@ -206,11 +211,11 @@ def _cma(x0: np.ndarray, sigma: float, seed: int, popsize: int | None):
 def _search(ev: BatchEvaluator, actor, x0: np.ndarray, sigma: float, deadline: float, problem: Problem,
             floor: float, best: Best, stage: str, base: str, popsize: int | None, tick=None,
             fixed: np.ndarray | None = None) -> tuple[Best, int]:
-    """CMA-ES from ``x0`` until ``deadline`` (time.monotonic); ``best`` updated with every feasible candidate
-    (ROP ratio >= ``floor``). Returns (best, generations)."""
+    """CMA-ES from ``x0`` until ``deadline`` (time.monotonic; at least one generation); ``best`` updated with
+    every feasible candidate (ROP ratio >= ``floor``). Returns (best, generations)."""
     es = _cma(x0, sigma, problem.seed, popsize)
     gens = 0
-    while time.monotonic() < deadline and not es.stop():
+    while (gens == 0 or time.monotonic() < deadline) and not es.stop():
         xs = es.ask()
         res = ev.evaluate(np.asarray(xs), [problem.seed], actor=actor)
         es.tell(xs, [float(f) for f in res.fitness])
@@ -226,6 +231,50 @@ def _search(ev: BatchEvaluator, actor, x0: np.ndarray, sigma: float, deadline: f
         if tick is not None:
             tick(f"{stage} gen {gens} J* {100 * best.J:.3f} %")
     return best, gens
+
+
+def _refine(ev: BatchEvaluator, actor, m: int, deadline: float, problem: Problem, floor: float, best: Best,
+            base: str, popsize: int | None, pcfg: dict[str, Any], tick=None, fixed: np.ndarray | None = None):
+    """The open-loop refinement: CMA-ES on the knots with the fitness of the first :data:`REFINE_HORIZON_S`
+    (the knots end at 5 s; J there + the ROP shortfall below the base's own ROP ratio over that window), then
+    the :data:`VERIFY` best candidates on the full episode, where only J and the full ROP floor count.
+    Returns (best, generations, candidates verified)."""
+    short = min(REFINE_HORIZON_S, problem.t_end)
+    ps = Problem(problem.env_id, problem.wob_kn, problem.rpm, short, problem.seed)
+    ev_s = BatchEvaluator(_spec(ps, pcfg, 0.0))
+    archive: list[tuple[float, list[float]]] = []
+    try:
+        t_full = time.monotonic()
+        r0 = ev_s.evaluate(np.zeros((1, 2 * m)), [problem.seed], actor=actor)
+        floor_s = float(r0.rop[0, 0])
+        ev_s.spec = _spec(ps, pcfg, floor_s)
+        reserve = 2.5 * (time.monotonic() - t_full) * problem.t_end / short + 2.0  # one full batch of VERIFY rows
+        es = _cma(np.zeros(2 * m), SIGMA_KNOTS, problem.seed, popsize)
+        gens = 0
+        while (gens == 0 or time.monotonic() < deadline - reserve) and not es.stop():
+            xs = es.ask()
+            res = ev_s.evaluate(np.asarray(xs), [problem.seed], actor=actor)
+            fit = [float(f) for f in res.fitness]
+            es.tell(xs, fit)
+            gens += 1
+            archive += [(f, [float(v) for v in x]) for f, x, r in zip(fit, xs, res.rop[:, 0], strict=True)
+                        if r >= floor_s]
+            archive = sorted(archive, key=lambda a: a[0])[:VERIFY]
+            if tick is not None:
+                tick(f"refine gen {gens} J(0-{short:g} s) {100 * (archive[0][0] if archive else math.nan):.3f} %"
+                     f" (base {100 * r0.J[0, 0]:.3f} %)")
+    finally:
+        ev_s.close()
+    if not archive:
+        return best, gens, 0
+    xs = np.asarray([x for _, x in archive])
+    res = ev.evaluate(xs, [problem.seed], actor=actor)
+    for i in range(xs.shape[0]):
+        J, rop = float(res.J[i, 0]), float(res.rop[i, 0])
+        if rop >= floor and J < best.J:
+            best = Best(J, rop, "refine", base, [float(v) for v in fixed] if fixed is not None else [],
+                        [float(v) for v in xs[i]])
+    return best, gens, int(xs.shape[0])
 
 
 def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = None, popsize: int | None = None,
@@ -256,7 +305,7 @@ def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = Non
         for name, r in start_rows.items():
             if r["rop_ratio"] >= floor and r["J"] < best.J:
                 best = Best(r["J"], r["rop_ratio"], "start", name)
-        gens = {"specialist": 0, "refine": 0}
+        gens = {"specialist": 0, "refine": 0, "verified": 0}
         if agent_policy is not None:
             share = SPECIALIST_SHARE * (deadline - time.monotonic())
             best, gens["specialist"] = _search(ev, SpecialistActor(agent_policy.config), agent_policy.params,
@@ -268,9 +317,9 @@ def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = Non
         else:
             actor = PolicyActor(best.base, KNOTS_S, ev.policy.control_dt)
             fixed = None
-        best, gens["refine"] = _search(ev, actor, np.zeros(2 * m), SIGMA_KNOTS, deadline, problem, floor, best,
-                                       "refine", best.base if best.stage != "specialist" else "specialist",
-                                       popsize, log, fixed)
+        base = best.base if best.stage != "specialist" else "specialist"
+        best, gens["refine"], gens["verified"] = _refine(ev, actor, m, deadline, problem, floor, best, base,
+                                                         popsize, pcfg, log, fixed)
     finally:
         ev.close()
     return {"problem": asdict(problem), "J_star": best.J, "rop_ratio": best.rop, "rop_floor": floor,
@@ -379,7 +428,8 @@ def cache_path(out: Path, problem: Problem, minutes: float, popsize: int | None,
              for s in starts if _is_agent(s)}
     settings = {"problem": asdict(problem), "env_kwargs": problem.env_kwargs(), "minutes": float(minutes),
                 "popsize": popsize, "starts": list(starts), "start_files": files, "code": code_fingerprint(),
-                "knots_s": list(KNOTS_S), "rop_weight": ROP_WEIGHT}
+                "knots_s": list(KNOTS_S), "rop_weight": ROP_WEIGHT,
+                "refine_horizon_s": REFINE_HORIZON_S, "verify": VERIFY}
     key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
     tag = "v0" if problem.env_id == ENV_ID else "rig"
     return out / f"jstar_{tag}_{problem.wob_kn:g}kN_{problem.rpm:g}rpm_{key}.json", settings
