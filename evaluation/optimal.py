@@ -63,9 +63,9 @@ KNOTS_S = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.
 #: Weight of the ROP shortfall in the fitness (a candidate below the floor is never taken as J*).
 ROP_WEIGHT = 10.0
 #: Fraction of the budget for the specialist (the rest for the open-loop refinement).
-SPECIALIST_SHARE = 0.25
+SPECIALIST_SHARE = 0.2
 SIGMA_SPECIALIST = 0.02
-SIGMA_KNOTS = 0.15
+SIGMA_KNOTS = 0.05
 #: The refinement's search horizon (s): its knots end at 5 s and the feedback has settled by then; the
 #: :data:`VERIFY` best are then run on the full episode (J* counts full-episode evaluations only).
 REFINE_HORIZON_S = 20.0
@@ -153,6 +153,21 @@ class PolicyActor:
         if off is None:
             return a
         return np.clip(np.asarray(a, dtype=np.float64) + off, -1.0, 1.0).astype(np.float32)
+
+
+class StartsActor:
+    """Several known policies side by side, row i the policy ``names[i]`` (the starts in one batched episode)."""
+
+    def __init__(self, names, control_dt: float = 0.01):
+        self.actors = [PolicyActor(n, KNOTS_S, control_dt) for n in names]
+
+    def start(self, env, n: int):
+        assert n == len(self.actors)
+        return [a.start(env, 1) for a in self.actors]
+
+    def act(self, k: int, rows: np.ndarray, obs, states) -> np.ndarray:
+        return np.concatenate([a.act(k, rows[i: i + 1], obs[i: i + 1], st)
+                               for i, (a, st) in enumerate(zip(self.actors, states, strict=True))])
 
 
 class SpecialistActor(PolicyActor):
@@ -279,9 +294,9 @@ def _refine(ev: BatchEvaluator, actor, m: int, deadline: float, problem: Problem
 
 def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = None, popsize: int | None = None,
           log=None) -> dict[str, Any]:
-    """J* of one problem within ``minutes`` of wall time (module docstring); a JSON-ready dict."""
+    """J* of one problem with ``minutes`` of wall time for the search after the starts' evaluation (module
+    docstring); a JSON-ready dict."""
     t0 = time.monotonic()
-    deadline = t0 + 60.0 * minutes
     starts = STARTS[problem.env_id] if starts is None else starts
     agent = next((s for s in starts if _is_agent(s)), None)
     agent_policy: DirectPolicy | None = load_policy_file(REPO / agent) if agent else None
@@ -290,13 +305,14 @@ def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = Non
     m = len(KNOTS_S) - 1
     start_rows = {}
     try:
-        for name in starts:
-            actor = PolicyActor(name, KNOTS_S, ev.policy.control_dt)
-            r = ev.evaluate(np.zeros((1, 2 * m)), [problem.seed], actor=actor)
-            start_rows[name] = {"J": float(r.J[0, 0]), "rop_ratio": float(r.rop[0, 0]),
+        r = ev.evaluate(np.zeros((len(starts), 2 * m)), [problem.seed], actor=StartsActor(starts, ev.policy.control_dt))
+        for i, name in enumerate(starts):
+            start_rows[name] = {"J": float(r.J[i, 0]), "rop_ratio": float(r.rop[i, 0]),
                                 "classical": not _is_agent(name)}
             if log:
-                log(f"start {name}: J {100 * r.J[0, 0]:.3f} %, ROP {r.rop[0, 0]:.4f}")
+                log(f"start {name}: J {100 * r.J[i, 0]:.3f} %, ROP {r.rop[i, 0]:.4f}")
+        t_starts = time.monotonic() - t0
+        deadline = time.monotonic() + 60.0 * minutes
         classical = {k: v for k, v in start_rows.items() if v["classical"]}
         best_classical = min(classical, key=lambda k: classical[k]["J"]) if classical else None
         floor = classical[best_classical]["rop_ratio"] if best_classical else 0.0
@@ -324,7 +340,8 @@ def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = Non
         ev.close()
     return {"problem": asdict(problem), "J_star": best.J, "rop_ratio": best.rop, "rop_floor": floor,
             "best_classical": best_classical, "starts": start_rows, "best": asdict(best),
-            "knots_s": list(KNOTS_S), "generations": gens, "wall_s": time.monotonic() - t0}
+            "knots_s": list(KNOTS_S), "generations": gens, "starts_wall_s": t_starts,
+            "wall_s": time.monotonic() - t0}
 
 
 # --------------------------------------------------------------------------------------------------
@@ -460,7 +477,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--wob-kn", nargs="+", type=float, default=list(PAPER_WOBS), help="WOB_ref, kN")
     p.add_argument("--rpm", type=float, default=100.0, help="omega_ref, rpm")
     p.add_argument("--t-end", type=float, default=100.0, help="episode length, s")
-    p.add_argument("--minutes", type=float, default=3.0, help="wall-time budget per problem")
+    p.add_argument("--minutes", type=float, default=3.0,
+                   help="wall-time budget of the search per problem (after the starts)")
     p.add_argument("--seed", type=int, default=0, help="reset seed of the episode and CMA-ES seed")
     p.add_argument("--popsize", type=int, default=None, help="CMA-ES population (default: cma's)")
     p.add_argument("--out", default="results/jstar", help="folder of the cached results")
