@@ -127,7 +127,7 @@ def test_cli_bad_budget_is_one_error_line():
 
 def test_startup_floor_top_torque_does_not_reach_the_bit_before_the_wave():
     """Before t_w = L / c the table torque changes the bit's deviation by < 0.01 points (0 vs T_max), the
-    least WOB gives the lower number, and a J* candidate's first second is not below it."""
+    least WOB gives the lower number."""
     from evaluation import startup_floor as F
 
     assert F.wave_time_s() == pytest.approx(0.9517, abs=1e-3)
