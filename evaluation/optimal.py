@@ -225,14 +225,16 @@ def _cma(x0: np.ndarray, sigma: float, seed: int, popsize: int | None):
 
 def _search(ev: BatchEvaluator, actor, x0: np.ndarray, sigma: float, deadline: float, problem: Problem,
             floor: float, best: Best, stage: str, base: str, popsize: int | None, tick=None,
-            fixed: np.ndarray | None = None) -> tuple[Best, int]:
+            fixed: np.ndarray | None = None) -> tuple[Best, int, float]:
     """CMA-ES from ``x0`` until ``deadline`` (time.monotonic; at least one generation); ``best`` updated with
-    every feasible candidate (ROP ratio >= ``floor``). Returns (best, generations)."""
+    every feasible candidate (ROP ratio >= ``floor``). Returns (best, generations, the last generation's wall s)."""
     es = _cma(x0, sigma, problem.seed, popsize)
-    gens = 0
+    gens, wall = 0, 0.0
     while (gens == 0 or time.monotonic() < deadline) and not es.stop():
         xs = es.ask()
+        t = time.monotonic()
         res = ev.evaluate(np.asarray(xs), [problem.seed], actor=actor)
+        wall = time.monotonic() - t
         es.tell(xs, [float(f) for f in res.fitness])
         gens += 1
         for i in range(len(xs)):
@@ -245,11 +247,12 @@ def _search(ev: BatchEvaluator, actor, x0: np.ndarray, sigma: float, deadline: f
                     best = Best(J, rop, stage, base, [float(v) for v in fixed] if fixed is not None else [], x)
         if tick is not None:
             tick(f"{stage} gen {gens} J* {100 * best.J:.3f} %")
-    return best, gens
+    return best, gens, wall
 
 
 def _refine(ev: BatchEvaluator, actor, m: int, deadline: float, problem: Problem, floor: float, best: Best,
-            base: str, popsize: int | None, pcfg: dict[str, Any], tick=None, fixed: np.ndarray | None = None):
+            base: str, popsize: int | None, pcfg: dict[str, Any], tick=None, fixed: np.ndarray | None = None,
+            full_wall: float | None = None):
     """The open-loop refinement: CMA-ES on the knots with the fitness of the first :data:`REFINE_HORIZON_S`
     (the knots end at 5 s; J there + the ROP shortfall below the base's own ROP ratio over that window), then
     the :data:`VERIFY` best candidates on the full episode, where only J and the full ROP floor count.
@@ -263,7 +266,8 @@ def _refine(ev: BatchEvaluator, actor, m: int, deadline: float, problem: Problem
         r0 = ev_s.evaluate(np.zeros((1, 2 * m)), [problem.seed], actor=actor)
         floor_s = float(r0.rop[0, 0])
         ev_s.spec = _spec(ps, pcfg, floor_s)
-        reserve = 2.5 * (time.monotonic() - t_full) * problem.t_end / short + 2.0  # one full batch of VERIFY rows
+        # time for the full-episode batch of VERIFY rows: one full generation's, else this window's scaled up
+        reserve = (full_wall if full_wall else 3.0 * (time.monotonic() - t_full) * problem.t_end / short) + 5.0
         es = _cma(np.zeros(2 * m), SIGMA_KNOTS, problem.seed, popsize)
         gens = 0
         while (gens == 0 or time.monotonic() < deadline - reserve) and not es.stop():
@@ -322,9 +326,10 @@ def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = Non
             if r["rop_ratio"] >= floor and r["J"] < best.J:
                 best = Best(r["J"], r["rop_ratio"], "start", name)
         gens = {"specialist": 0, "refine": 0, "verified": 0}
+        full_wall = None
         if agent_policy is not None:
             share = SPECIALIST_SHARE * (deadline - time.monotonic())
-            best, gens["specialist"] = _search(ev, SpecialistActor(agent_policy.config), agent_policy.params,
+            best, gens["specialist"], full_wall = _search(ev, SpecialistActor(agent_policy.config), agent_policy.params,
                                                SIGMA_SPECIALIST, time.monotonic() + share, problem, floor, best,
                                                "specialist", agent, popsize, log)
         if best.stage == "specialist":
@@ -335,7 +340,7 @@ def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = Non
             fixed = None
         base = best.base if best.stage != "specialist" else "specialist"
         best, gens["refine"], gens["verified"] = _refine(ev, actor, m, deadline, problem, floor, best, base,
-                                                         popsize, pcfg, log, fixed)
+                                                         popsize, pcfg, log, fixed, full_wall)
     finally:
         ev.close()
     return {"problem": asdict(problem), "J_star": best.J, "rop_ratio": best.rop, "rop_floor": floor,
