@@ -4,6 +4,34 @@ from pathlib import Path
 
 import pytest
 
+#: The longest tests, longest first (``--durations`` of a full run; 30-120 s each on a loaded 2-core machine):
+#: name fragments of node ids. The scoreboard module comes as a whole (its module fixture costs ~1 min).
+FIRST = (
+    "test_an_edit_to_the_kernel_or_eq6_reaches_the_env_on_a_warm_cache", "test_render_writes_an_animated_gif",
+    "test_actuator_lags_tick_by_tick", "test_scoreboard.py::", "test_figure6_stick_slip_fast_and_reference",
+    "test_procedure_fast_kernel_matches_reference_rig_120kn_with_stick",
+    "test_simulate_fast_and_reference_agree_with_the_anti_reverse_on", "test_vector_env_is_bitwise_the_base_commit",
+    "test_energy_balance_on_the_figure6_stick_slip_case", "test_fast_matches_reference_on_paper_cases",
+    "test_fast_kernel_matches_the_reference_on_the_ood_strings", "test_baselines_match_continuous_simulation",
+    "test_pi_tuned_never_worse_than_the_paper_gains", "test_interrupt_keeps_finished_cases",
+    "test_shipped_sac_reproduces_its_selection_J", "test_piecewise_constant_inputs_tick_by_tick",
+    "test_render_several_policies_one_file_each",
+)
+
+
+def pytest_collection_modifyitems(config, items):
+    """Longest first (FIRST in its order, then the other slow-marked tests, then the rest, each group in
+    collection order: a stable sort). ``-n 2 --dist loadgroup`` hands tests out one by one in this order, so the
+    two workers finish together instead of one running a 2-minute check alone at the end (longest-processing-
+    time-first scheduling). Nothing is skipped or deselected."""
+    def rank(item) -> int:
+        for i, frag in enumerate(FIRST):
+            if frag in item.nodeid:
+                return i
+        return len(FIRST) + (item.get_closest_marker("slow") is None)
+
+    items.sort(key=rank)
+
 
 @pytest.fixture(scope="session", autouse=True)
 def _compiled_kernel():

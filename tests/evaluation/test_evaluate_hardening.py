@@ -251,7 +251,7 @@ def test_render_writes_an_animated_gif(tmp_path):
 
 
 def test_render_several_policies_one_file_each(tmp_path):
-    p = cli("--policy", "pi", "fig6", "--wob-kn", 120, "--t-end", 0.5, "--no-plots", "--out", tmp_path / "o",
+    p = cli("--policy", "pi", "fig6", "--wob-kn", 120, "--t-end", 0.1, "--no-plots", "--out", tmp_path / "o",
             "--render", tmp_path / "ep.gif")  # fmt: skip
     assert p.returncode == 0, p.stderr
     assert (tmp_path / "ep_pi.gif").is_file() and (tmp_path / "ep_fig6.gif").is_file()
