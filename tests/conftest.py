@@ -18,6 +18,10 @@ FIRST = (
     "test_render_several_policies_one_file_each",
 )
 
+#: Tests that share an expensive module fixture run on one xdist worker (the fixture is built once, not on
+#: both): the scoreboard's quick board (~1 min) and the sweep's paper grids (~1 min).
+GROUPS = {"test_scoreboard.py::": "scoreboard", "test_sweep.py::test_paper_": "paper_grids"}
+
 
 def pytest_collection_modifyitems(config, items):
     """Longest first (FIRST in its order, then the other slow-marked tests, then the rest, each group in
@@ -31,6 +35,10 @@ def pytest_collection_modifyitems(config, items):
         return len(FIRST) + (item.get_closest_marker("slow") is None)
 
     items.sort(key=rank)
+    for item in items:
+        for frag, group in GROUPS.items():
+            if frag in item.nodeid and item.get_closest_marker("xdist_group") is None:
+                item.add_marker(pytest.mark.xdist_group(group))
 
 
 @pytest.fixture(scope="session", autouse=True)
