@@ -60,11 +60,14 @@ from typing import Any
 import numpy as np
 
 from drill_env import kernel
-from drill_env.params import LIMITS, Actuators, BitRockLaw, Controller, Limit, Scenario, as_dict
+from drill_env.params import LIMITS, Actuators, BitRockLaw, Controller, DrillString, Limit, Scenario, as_dict
 from drill_env.simulate import DEFAULT_DT, initial_state, make_problem, start_states
 from drill_env.startup import check_startup
 
 from .policies import DynamicWOBPolicy, PIPolicy
+
+#: The paper's string length, m (Table 1): a tuning on it keeps the cache key it had before lengths were passed.
+STRING_LENGTH_M = DrillString.length
 
 CACHE_VERSION = 1
 EQ6 = BitRockLaw(source="eq6")
@@ -202,11 +205,12 @@ def actuation(scenario: Scenario, wob_offset_frac: float, dynamic: bool, actuato
 
 
 def _problem(scenario: Scenario, pts: np.ndarray, law: BitRockLaw, torque_max_knm: float, wob_offset_frac: float,
-             dynamic: bool, actuators: Actuators | None = None):
+             dynamic: bool, actuators: Actuators | None = None, string_length_m: float = STRING_LENGTH_M):
     ctrls = [Controller(kp=float(a), ki=float(b), kw_kns=float(c), torque_min=0.0, torque_max=torque_max_knm * 1e3)
              for a, b, c in pts]
     act = actuation(scenario, wob_offset_frac, dynamic, actuators)
-    return make_problem(scenario, ctrls, law=law, actuators=act)
+    string = None if string_length_m == STRING_LENGTH_M else DrillString(length=float(string_length_m))
+    return make_problem(scenario, ctrls, string=string, law=law, actuators=act)
 
 
 def _deviation_sums(sp, state, phase, t, status, ctrl, law, dt, n_steps, w_ref) -> np.ndarray:
@@ -233,7 +237,8 @@ def _deviation_now(sp, state, phase, t, ctrl, law, w_ref) -> np.ndarray:
 def branch_and_bound(scenario: Scenario, pts: np.ndarray, law: BitRockLaw = EQ6, *, torque_max_knm: float = 40.0,
                      wob_offset_frac: float = 0.2, dynamic: bool = False, dt: float = DEFAULT_DT,
                      segment_s: float = 5.0, n_probe: int | None = None, bound: float = math.inf,
-                     actuators: Actuators | None = None, startup: str = "on_bottom"
+                     actuators: Actuators | None = None, startup: str = "on_bottom",
+                     string_length_m: float = STRING_LENGTH_M
                      ) -> tuple[np.ndarray, dict[str, float]]:
     """J of eq. (5) of every point that could be the optimum (inf for the points bounded out), exact.
 
@@ -244,7 +249,7 @@ def branch_and_bound(scenario: Scenario, pts: np.ndarray, law: BitRockLaw = EQ6,
     Returns (J per point, stats). The J of a finished point equals :func:`drill_env.simulate.simulate_metrics`'s
     (the same samples, t = 0 included, trapezoidal rule over the horizon).
     """
-    prob = _problem(scenario, pts, law, torque_max_knm, wob_offset_frac, dynamic, actuators)
+    prob = _problem(scenario, pts, law, torque_max_knm, wob_offset_frac, dynamic, actuators, string_length_m)
     sp = kernel.StringPack(prob.model)
     n = prob.size
     t_end = scenario.t_end
@@ -335,7 +340,8 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
          grid: Grid | None = None, initial_rpm: float = 70.0, t_end: float = 100.0, torque_max_knm: float = 40.0,
          wob_offset_frac: float = 0.2, actuators: Actuators | None = None, dt: float = DEFAULT_DT,
          segment_s: float = 5.0, refine: bool = True, published: bool = True, cache: bool = True,
-         cache_path: Path | str | None = None, log=None, startup: str = "on_bottom") -> TunedGains:
+         cache_path: Path | str | None = None, log=None, startup: str = "on_bottom",
+         string_length_m: float = STRING_LENGTH_M) -> TunedGains:
     """The best PI (``dynamic=False``) or dynamic-WOB gains for the scenario (module docstring).
 
     Searched: the ``grid`` (its optimum is exactly a full sweep's); with ``published``, the paper's gains for
@@ -345,6 +351,8 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
     ``cache``: read and write the on-disk cache (``cache_path`` overrides :func:`cache_dir`).
     ``startup``: the episode start the gains are tuned on (:func:`branch_and_bound`; off bottom the cache key
     names it, on bottom the key is unchanged).
+    ``string_length_m``: the string's length (v0-ood's shorter / longer strings; the key names it off the
+    paper's 3000 m). The friction factors of a context are the ``law``'s scales (``scale_a1`` ...), in the key.
     """
     scenario = Scenario(wob_kn=float(wob_kn), rpm=float(rpm), initial_rpm=float(initial_rpm), t_end=float(t_end))
     torque_max_knm, wob_offset_frac = float(torque_max_knm), float(wob_offset_frac)
@@ -362,6 +370,9 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
     settings.update(refine=bool(refine), published=bool(published))
     if check_startup(startup) != "on_bottom":
         settings["startup"] = startup
+    string_length_m = float(string_length_m)
+    if string_length_m != STRING_LENGTH_M:
+        settings["string_length_m"] = string_length_m
     key = cache_key(settings)
     folder = Path(cache_path) if cache_path is not None else cache_dir()
     path = folder / f"{'dynwob' if dynamic else 'pi'}-{key}.json"
@@ -371,7 +382,7 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
             return cached
     t0 = time.perf_counter()
     kw = {"torque_max_knm": torque_max_knm, "wob_offset_frac": wob_offset_frac, "dynamic": dynamic, "dt": dt,
-          "segment_s": segment_s, "actuators": act, "startup": startup}
+          "segment_s": segment_s, "actuators": act, "startup": startup, "string_length_m": string_length_m}
     pts = grid.points()
     n_grid = len(pts)
     extra = published_candidates(wob_kn, rpm, dynamic) if published else np.zeros((0, 3))
@@ -479,12 +490,15 @@ def _nominal(env) -> dict[str, float]:
     cfg = env.unwrapped.config
     return {"wob_kn": cfg.wob_kn, "rpm": cfg.rpm, "initial_rpm": cfg.initial_rpm, "t_end": cfg.t_end,
             "torque_max_knm": cfg.torque_max_knm, "wob_offset_frac": cfg.wob_offset_frac,
-            "actuators": cfg.actuators, "startup": cfg.startup}
+            "actuators": cfg.actuators, "startup": cfg.startup, "string_length_m": cfg.string_length_m}
 
 
 def env_law(env) -> BitRockLaw:
-    """The bit-rock law an env scores with (its ``friction_source``; no randomization scale factors)."""
-    return BitRockLaw(source=env.unwrapped.config.friction_source)
+    """The bit-rock law an env scores with: its ``friction_source`` and its nominal ``friction_factors``
+    (a context of the benchmark's suites; 1, 1, 1 by default), without randomization draws."""
+    cfg = env.unwrapped.config
+    a1, a2, beta = cfg.friction_factors
+    return BitRockLaw(source=cfg.friction_source, scale_a1=a1, scale_a2=a2, scale_beta=beta)
 
 
 def tuned_pi(env, *, grid: Grid | None = None, cache: bool = True, log=None, **policy_kwargs: Any) -> PIPolicy:

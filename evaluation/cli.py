@@ -34,6 +34,16 @@ This is the rl-baselines3-zoo ``enjoy`` of the project: ``python -m rl_zoo3.enjo
 DrillString-v0 -f runs/...`` corresponds to ``python evaluate.py --policy runs/<run> --render
 episode.gif`` (deterministic actions unless ``--stochastic``; ``--episodes``, ``--seed`` as in zoo).
 
+**Suites** (``--suite paper|v0-test|v0-ood|rig-test``, :mod:`drill_env.protocol`): every policy on exactly the
+suite's cases (env id, env kwargs, reset seed of each), batched on the native vector env; ``rig-test`` runs on
+``DrillStringRig-v1`` (the anti-reverse rig) unless ``--env DrillStringRig-v0``; ``--limit N`` runs the first N
+cases (randomized episodes on rig-test), labelled a subset. The protocol's name and version head the printed
+tables and every file (``results.csv``, ``table.md``, ``report.md``, ``results.json``). Each table says which
+agents win against the best classical baseline evaluated (:mod:`evaluation.wins`: lower J and ROP ratio >= the
+rival's - 0.005; per case on the v0 suites, on the randomized set's mean on rig-test).
+``--policy my_package.module:MyPolicy`` scores your own controller: an importable object with SB3's
+``predict(obs, state=None, episode_start=None, deterministic=True)`` (a class is instantiated with no arguments).
+
 Exit codes: 0 done; 2 with one ``error:`` line on bad input, before any episode; 130 on Ctrl-C or
 SIGTERM, with one line, after writing the cases that finished (the report says it is incomplete).
 """
@@ -51,9 +61,10 @@ from agents.rundir import command_line
 from drill_env.cli import EXIT_INTERRUPTED, CLIError, OneLineErrorParser, guarded_main, sigterm_as_interrupt
 from drill_env.files import atomic_outputs, check_output_dir, check_output_file
 from evaluation.animation import animation_paths, check_animation_path, render_policies
-from evaluation.plan import CASE_KEYS, ENV_IDS, EvalPlan, check_plan, resolve_policies
+from evaluation.plan import BASELINES, CASE_KEYS, ENV_IDS, EvalPlan, check_plan, resolve_policies
 from evaluation.report import markdown_table, plot_bit_rpm, plot_j_bars, write_csv, write_report
 from evaluation.run import evaluate, summarize
+from evaluation.suites import SUITES
 
 PROG = "evaluate.py"
 DEFAULT_WOB_KN = (100.0, 120.0, 140.0, 160.0)
@@ -69,12 +80,19 @@ def build_parser() -> argparse.ArgumentParser:
         action="extend",
         required=True,
         metavar="POLICY",
-        help="a baseline: pi (Table 3 gains), dynwob (section 4.3), fig6 (Figure 6 PI: Kp 200, Ki 100), "
-        "pi-tuned, dynwob-tuned (tuned for each case on the kernel), softspeed, ztorque; or a run folder, "
-        "pretrained folder, policy file, model .zip or rl-zoo run folder (any mix; the flag may be repeated)",
+        help="a classical baseline (baselines.registry: " + ", ".join(BASELINES) + "; the tuned ones are tuned "
+        "for each case); a run folder, pretrained folder, policy file, model .zip or rl-zoo run folder; or "
+        "module.path:Name, an importable object with stable-baselines3's predict(obs, state, episode_start, "
+        "deterministic) (a class is instantiated with no arguments) -- any mix; the flag may be repeated",
     )
-    p.add_argument("--env", default=ENV_IDS[0], choices=ENV_IDS,
-                   help="the paper's ideal model, or the rig variant (actuator lags, sensors, randomization)")
+    p.add_argument("--env", default=None, choices=ENV_IDS,
+                   help="the paper's ideal model, or the rig variant (actuator lags, sensors, randomization); "
+                   f"default {ENV_IDS[0]}, with --suite the suite's id (rig-test: DrillStringRig-v1)")
+    p.add_argument("--suite", choices=tuple(SUITES), default=None,
+                   help="run the benchmark suite of drill_env.protocol (its cases, env kwargs and seeds) instead "
+                   "of --wob-kn / --rpm / --episodes / --seed / --randomize / --t-end")
+    p.add_argument("--limit", type=int, default=None, metavar="N",
+                   help="with --suite: only the first N cases (rig-test: randomized episodes), labelled a subset")
     p.add_argument(
         "--wob-kn", nargs="+", type=float, metavar="KN", default=list(DEFAULT_WOB_KN), help="WOB_ref values, kN"
     )
@@ -157,7 +175,7 @@ def plan_from_args(args) -> EvalPlan:
 def default_randomize(env_id: str) -> dict[str, Any]:
     """``--randomize`` without values: friction scales on v0; on the rig, its preset randomization with
     WOB_ref and omega_ref left to the case (episodes drawn around the nominal scenario)."""
-    if env_id == ENV_IDS[1]:
+    if env_id != ENV_IDS[0]:
         from drill_env.presets import RIG_RANDOMIZE
 
         return {k: v for k, v in RIG_RANDOMIZE.items() if k not in CASE_KEYS}
@@ -169,6 +187,11 @@ OUTPUT_FILES = ("results.csv", "table.md", "report.md", "bit_rpm.png", "J_bar.pn
 
 def run(args) -> int:
     """Check everything, run every policy on every case, write the outputs; the exit code."""
+    if args.suite is not None:
+        return run_suite_cli(args)
+    if args.limit is not None:
+        raise CLIError("--limit needs --suite")
+    args.env = args.env or ENV_IDS[0]
     plan = plan_from_args(args)
     specs = resolve_policies(args.policy, args.device)
     out = Path(args.out) if args.out else Path("results") / ("eval_" + "_".join(s.name for s in specs))
@@ -236,6 +259,65 @@ def write_outputs(out: Path, rows, curves, specs, plan, args, warnings, partial,
     print()
     print(table)
     return finals
+
+
+#: Options a suite fixes itself (their defaults, to tell whether one was given).
+SUITE_FIXED = ("wob_kn", "rpm", "episodes", "seed", "randomize", "t_end", "env_kwargs", "render")
+SUITE_FILES = ("results.csv", "table.md", "report.md", "results.json")
+
+
+def run_suite_cli(args) -> int:
+    """``--suite NAME``: the suite's cases for every policy, its tables and verdict, written to ``--out``."""
+    import time
+
+    from evaluation.suites import check_suite, protocol_line, run_suite, suite_plan, tables, verdict, write_json
+    from evaluation.suites import write_csv as suite_csv
+    from evaluation.suites import write_report as suite_report
+
+    defaults = build_parser().parse_args(["--policy", "pi"])
+    for k in SUITE_FIXED:
+        if getattr(args, k) != getattr(defaults, k):
+            raise CLIError(f"--{k.replace('_', '-')} with --suite: the suite fixes its cases, seeds and env kwargs "
+                           "(use --limit for a subset)")
+    plan = suite_plan(args.suite, args.env, args.limit, deterministic=not args.stochastic)
+    specs = resolve_policies(args.policy, args.device)
+    out = Path(args.out) if args.out else Path("results") / f"suite_{args.suite}"
+    check_output_dir(out, "--out")
+    print(f"{protocol_line()}: suite {plan.suite.name} on {plan.env_id}, {len(plan.cases)} cases"
+          + (f" ({plan.subset})" if plan.subset else ""))
+    t0 = time.perf_counter()
+    check_suite(specs, plan)
+    print(f"[suite] checked (and tuned) in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
+    rows: list = []
+    partial = ""
+    with sigterm_as_interrupt():
+        try:
+            run_suite(specs, plan, log=lambda m: print(m, file=sys.stderr), rows=rows)
+        except KeyboardInterrupt:
+            partial = f"interrupted after {len(rows)} (policy, case) rows"
+        if not rows:
+            print(f"{PROG}: interrupted before any case finished; nothing written", file=sys.stderr)
+            return EXIT_INTERRUPTED
+    wall = time.perf_counter() - t0
+    done = [s for s in specs if any(r["policy"] == s.name for r in rows)]
+    v = verdict(rows, done)
+    text = tables(rows, v, plan)
+    out.mkdir(parents=True, exist_ok=True)
+    finals = [out / n for n in SUITE_FILES]
+    stale = [out / n for n in OUTPUT_FILES if n not in SUITE_FILES]
+    with atomic_outputs(finals, remove=stale) as temps:
+        tmp = dict(zip(SUITE_FILES, temps, strict=True))
+        suite_csv(tmp["results.csv"], rows)
+        tmp["table.md"].write_text(text, encoding="utf-8")
+        suite_report(tmp["report.md"], rows, v, plan, done, args.command, wall, partial)
+        write_json(tmp["results.json"], rows, v, plan, done, args.command, wall)
+    print()
+    print(text)
+    print(f"wall time {wall:.0f} s; written: " + ", ".join(str(p) for p in finals))
+    if partial:
+        print(f"{PROG}: {partial}; what finished is in {out}", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return 0
 
 
 def main(argv: list[str] | None = None) -> int:

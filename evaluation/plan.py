@@ -15,13 +15,15 @@ from agents.loading import LoadedAgent, check_spaces, load_agent
 from baselines.registry import BASELINES as _BASELINE_FACTORIES
 from baselines.registry import describe as describe_baseline
 from baselines.registry import make_baseline
-from drill_env import ENV_ID, RIG_ENV_ID
+from drill_env import ENV_ID, RIG_ENV_ID, RIG_V1_ENV_ID
 from drill_env.cli import CLIError
 
 #: ``--policy`` short names of the classical baselines (:mod:`baselines.registry`).
 BASELINES = tuple(_BASELINE_FACTORIES)
-#: The env ids evaluate.py runs on: the paper's ideal model and the rig variant.
-ENV_IDS = (ENV_ID, RIG_ENV_ID)
+#: The env ids evaluate.py runs on: the paper's ideal model and the rig variants (v1: the drive's anti-reverse).
+ENV_IDS = (ENV_ID, RIG_ENV_ID, RIG_V1_ENV_ID)
+#: The rig ids (nominal scenario per case, randomization around it, the 20 ms sensor delay).
+RIG_IDS = (RIG_ENV_ID, RIG_V1_ENV_ID)
 #: Keys of the rig's domain randomization that ``--wob-kn`` / ``--rpm`` fix (episodes drawn around the case).
 CASE_KEYS = ("wob_kn", "rpm")
 #: Env kwargs that give an agent's actions and observations their meaning: the control tick (and the
@@ -39,13 +41,19 @@ DRAWN_COLUMNS = ("drawn_wob_kn", "drawn_rpm", "drawn_initial_rpm", "scale_a1", "
 @dataclass
 class PolicySpec:
     name: str
-    kind: str  #: a baseline name of :data:`BASELINES`, or "agent"
+    kind: str  #: a baseline name of :data:`BASELINES`, "agent", or "custom" (an importable object, ``agent``)
     agent: LoadedAgent | None = None
     env_kwargs: dict[str, Any] = field(default_factory=dict)  #: interface env kwargs (agents)
     #: one line per WOB_ref with the gains / design the baseline used (filled when it is built)
     notes: dict[float, str] = field(default_factory=dict)
 
+    @property
+    def is_baseline(self) -> bool:
+        return self.kind in BASELINES
+
     def describe(self, wob_kn: float) -> str:
+        if self.kind == "custom":
+            return f"user policy `{self.agent.spec}` ({type(self.agent.obj).__name__}.predict)"
         if self.kind == "agent":
             a = self.agent
             where = {
@@ -59,7 +67,7 @@ class PolicySpec:
     def controller(self, wob_kn: float, env):
         """The policy object for one scenario: the agent, or the baseline built for ``env`` (its nominal
         scenario, law and action mapping; :func:`baselines.registry.make_baseline`)."""
-        if self.kind == "agent":
+        if self.kind in ("agent", "custom"):
             return self.agent
         try:
             policy = make_baseline(self.kind, env)
@@ -76,6 +84,9 @@ def resolve_policies(names: list[str], device: str) -> list[PolicySpec]:
     for name in names:
         if name in BASELINES:
             spec = PolicySpec(name, name)
+        elif is_object_spec(name):
+            obj = import_policy(name)
+            spec = PolicySpec(obj.name, "custom", obj)
         else:
             agent = load_agent(name, device=device)
             spec = PolicySpec(agent.name, "agent", agent, dict(agent.env_kwargs))
@@ -86,6 +97,57 @@ def resolve_policies(names: list[str], device: str) -> list[PolicySpec]:
         used.add(spec.name)
         specs.append(spec)
     return specs
+
+
+@dataclass
+class ImportedPolicy:
+    """A user's policy given as ``package.module:Name``: the object's SB3-style ``predict``."""
+
+    spec: str
+    obj: Any
+
+    @property
+    def name(self) -> str:
+        return self.spec.rpartition(":")[2]
+
+    def predict(self, obs, state=None, episode_start=None, deterministic=True):
+        return self.obj.predict(obs, state=state, episode_start=episode_start, deterministic=deterministic)
+
+
+def is_object_spec(name: str) -> bool:
+    """True for ``module.path:Name`` (a colon, no path separator before it, no existing file of that name)."""
+    from pathlib import Path
+
+    mod, sep, attr = name.partition(":")
+    return bool(sep) and "/" not in mod and "\\" not in mod and not Path(name).exists()
+
+
+def import_policy(spec: str) -> ImportedPolicy:
+    """``--policy my_package.module:MyPolicy``: import the module, take the attribute (dots walk into it); a
+    class is instantiated with no arguments, anything else is used as it is; it must have ``predict``.
+    CLIError with one line otherwise."""
+    import importlib
+
+    mod_name, _, attr = spec.partition(":")
+    if not mod_name or not attr or not all(p.isidentifier() for p in mod_name.split(".") + attr.split(".")):
+        raise CLIError(f"--policy {spec}: expected module.path:Name (an importable module, a colon, an object)")
+    try:
+        obj: Any = importlib.import_module(mod_name)
+    except ImportError as exc:
+        raise CLIError(f"--policy {spec}: cannot import module {mod_name!r} ({exc})") from None
+    for part in attr.split("."):
+        if not hasattr(obj, part):
+            raise CLIError(f"--policy {spec}: module {mod_name!r} has no attribute {attr!r}")
+        obj = getattr(obj, part)
+    if isinstance(obj, type):
+        try:
+            obj = obj()
+        except Exception as exc:  # a user's constructor: any failure is one line
+            raise CLIError(f"--policy {spec}: {attr}() failed: {type(exc).__name__}: {exc}") from None
+    if not callable(getattr(obj, "predict", None)):
+        raise CLIError(f"--policy {spec}: {type(obj).__name__} has no predict(obs, state=None, episode_start=None, "
+                       "deterministic=True) method (stable-baselines3's policy interface)")
+    return ImportedPolicy(spec, obj)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -123,7 +185,7 @@ class EvalPlan:
     def env_kwargs(self, spec: PolicySpec, wob: float, rpm: float) -> dict[str, Any]:
         """The env kwargs of one policy on one case: its interface, the extra kwargs, then the scenario."""
         kw = {**spec.env_kwargs, **self.extra, "wob_kn": wob, "rpm": rpm, "t_end": self.t_end}
-        if self.env_id == RIG_ENV_ID:  # the case is the nominal scenario; episodes are drawn around it
+        if self.env_id in RIG_IDS:  # the case is the nominal scenario; episodes are drawn around it
             kw["randomize"] = self.randomize
             if "sensor_delay_ticks" not in kw:  # the rig's 20 ms in this policy's ticks (0.1 s agents: 1 tick)
                 from drill_env.env_config import EnvConfig
@@ -141,7 +203,7 @@ def open_case(spec: PolicySpec, env_kwargs: dict[str, Any], env_id: str = ENV_ID
     try:
         if spec.kind == "agent":
             check_spaces(spec.agent, env)
-        return env, spec.controller(float(env_kwargs["wob_kn"]), env)
+        return env, spec.controller(float(env_kwargs.get("wob_kn", env.unwrapped.config.wob_kn)), env)
     except BaseException:
         env.close()
         raise

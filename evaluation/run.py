@@ -18,6 +18,10 @@ from .plan import EvalPlan, PolicySpec, open_case
 
 #: At most this many sub-envs in one native vector env call (memory of the recorded trajectories).
 MAX_BATCH = 64
+#: The env's per-tick safe-RL cost channels (info keys, every id), recorded at every step and summed per
+#: episode: ``cost`` = ``cost_reverse`` + ``cost_overspeed``, each tick's share of kernel steps in violation
+#: (reverse table rotation; bit above 3 w_ref), so an episode's sum is a count of ticks in violation.
+COST_NAMES = ("cost", "cost_reverse", "cost_overspeed")
 
 
 def rollout(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int], deterministic: bool = True,
@@ -39,7 +43,7 @@ def rollout(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[int], dete
         u = env.unwrapped
         trajs = []
         for s in seeds:
-            traj = run_episode(env, policy, seed=s, deterministic=deterministic)
+            traj = run_episode(env, policy, seed=s, deterministic=deterministic, step_keys=COST_NAMES)
             traj["drawn"] = drawn_scenario(u)
             traj["omega_ref"], traj["wob_ref"] = float(u.omega_ref), float(u.wob_ref)
             trajs.append(traj)
@@ -59,8 +63,8 @@ def _rollout_batched(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[i
     n_envs = -(-len(seeds) // n_batches)  # equal batches: no padded sub-envs stepping for nothing
     venv = gym.make_vec(env_id, num_envs=n_envs, vectorization_mode="vector_entry_point", **env_kwargs)
     try:
-        policy = spec.agent if spec.kind == "agent" else spec.controller(float(env_kwargs["wob_kn"]), venv)
-        trajs = run_episodes_vec(venv, policy, seeds, deterministic=deterministic)
+        policy = spec.controller(float(env_kwargs.get("wob_kn", venv.unwrapped.config.wob_kn)), venv)
+        trajs = run_episodes_vec(venv, policy, seeds, deterministic=deterministic, step_keys=COST_NAMES)
         dt = float(venv.unwrapped.config.control_dt)
     finally:
         venv.close()
@@ -72,6 +76,17 @@ def _rollout_batched(spec: PolicySpec, env_kwargs: dict[str, Any], seeds: list[i
     finally:
         env.close()
     return trajs, dt
+
+
+def cost_sums(traj: dict[str, Any]) -> dict[str, float]:
+    """The episode's summed safe-RL cost (:data:`COST_NAMES`; NaN where the trajectory did not record it)."""
+    return {k: float(np.sum(traj[k])) if k in traj else float("nan") for k in COST_NAMES}
+
+
+def episode_row(traj: dict[str, Any]) -> dict[str, float]:
+    """The metrics of one recorded episode as every table reports them: :func:`drill_env.rollout.episode_metrics`
+    (J over the whole episode, the start-up / steady split) and the summed cost."""
+    return {**episode_metrics(traj, traj["omega_ref"], traj["wob_ref"]), **cost_sums(traj)}
 
 
 def drawn_scenario(u) -> dict[str, float]:
@@ -104,7 +119,7 @@ def evaluate(specs: list[PolicySpec], plan: EvalPlan, log=print, rows: list | No
             trajs, dt = rollout(spec, plan.env_kwargs(spec, wob, rpm), seeds, plan.deterministic, plan.env_id, batched)
             case_rows = []
             for e, traj in enumerate(trajs):
-                m = episode_metrics(traj, traj["omega_ref"], traj["wob_ref"])
+                m = episode_row(traj)
                 case_rows.append(
                     {
                         "policy": spec.name,
@@ -136,8 +151,8 @@ def summarize(rows: list[dict[str, Any]]) -> list[dict[str, Any]]:
     out = []
     for (pol, wob, rpm), rs in groups.items():
         s = {"policy": pol, "wob_kn": wob, "rpm": rpm, "episodes": len(rs), "control_dt": rs[0]["control_dt"]}
-        for k in METRIC_NAMES:
-            s[k] = float(np.mean([r[k] for r in rs]))
+        for k in (*METRIC_NAMES, *COST_NAMES):
+            s[k] = float(np.mean([r.get(k, float("nan")) for r in rs]))
         s["J_std"] = float(np.std([r["J"] for r in rs]))
         out.append(s)
     return out
