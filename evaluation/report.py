@@ -20,7 +20,15 @@ TABLE_COLUMNS = (  # (metric, header, format)
     ("max_torque_knm", "max table torque (kN·m)", "{:.2f}"),
     ("mean_wob_kn", "mean WOB (kN)", "{:.1f}"),
     ("rop_ratio", "ROP ratio", "{:.3f}"),
+    ("cost", "cost (ticks)", "{:.1f}"),
+    ("cost_reverse", "cost: reverse", "{:.1f}"),
+    ("cost_overspeed", "cost: overspeed", "{:.1f}"),
+    ("J_start", "J_start (%)", "{:.2f}"),
+    ("J_steady", "J_steady (%)", "{:.2f}"),
+    ("J_start_share", "J_start share", "{:.2f}"),
 )
+#: Columns shown in percent (fractions in the data).
+PERCENT = ("J", "J_start", "J_steady")
 
 
 #: How the report names each classical baseline (:mod:`baselines.registry`).
@@ -32,6 +40,8 @@ BASELINE_KINDS = {
     "dynwob-tuned": "PI + dynamic WOB tuned on the kernel for the case's nominal scenario and law",
     "softspeed": "SoftSpeed impedance-tuned PI (Kyllingstad & Nessjoen 2009)",
     "ztorque": "Z-Torque / soft-torque feedback (Dwars 2015; Javanmardi & Gaspard 1992)",
+    "observer-lqr": "Kalman filter + scheduled LQR on the FE model (model-based)",
+    "observer-lqr-tuned": "Kalman filter + scheduled LQR, knobs tuned through the env for the case's nominal scenario",
 }
 
 
@@ -44,7 +54,7 @@ def markdown_table(summary: list[dict[str, Any]]) -> str:
     for s in summary:
         cells = [s["policy"], f"{s['wob_kn']:g}", f"{s['rpm']:g}"]
         for k, _, fmt in TABLE_COLUMNS:
-            v = s[k] * (100.0 if k == "J" else 1.0)
+            v = s.get(k, float("nan")) * (100.0 if k in PERCENT else 1.0)
             cells.append(fmt.format(v) if math.isfinite(v) else "nan")
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -52,6 +62,7 @@ def markdown_table(summary: list[dict[str, Any]]) -> str:
 
 def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
     from drill_env.metrics import METRIC_NAMES
+    from evaluation.run import COST_NAMES
 
     cols = [
         "policy",
@@ -59,6 +70,7 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
         "rpm",
         "episode",
         *METRIC_NAMES,
+        *COST_NAMES,
         "control_dt",
         "seed",
         "terminated",
@@ -68,7 +80,7 @@ def write_csv(path: Path, rows: list[dict[str, Any]]) -> None:
         w = csv.DictWriter(fh, fieldnames=cols)
         w.writeheader()
         for r in rows:
-            w.writerow({k: r[k] for k in cols})
+            w.writerow({k: r.get(k, "") for k in cols})
 
 
 def plot_bit_rpm(path: Path, curves, specs, wobs, rpms) -> None:
@@ -134,12 +146,15 @@ def plot_j_bars(path: Path, summary, specs, wobs, rpms) -> None:
 
 
 def comparison_notes(summary, specs) -> list[str]:
-    """Plain statements of where each agent stands against the baselines, per scenario."""
+    """Plain statements of where each agent (or user policy) stands against the baselines, per scenario, and
+    whether it wins against the best classical baseline under the one rule (:mod:`evaluation.wins`)."""
+    from evaluation.wins import ROP_TOLERANCE, best_rival, wins
+
     by = {(s["policy"], s["wob_kn"], s["rpm"]): s for s in summary}
     notes = []
-    base = [s for s in specs if s.kind != "agent"]
+    base = [s for s in specs if s.is_baseline]
     for spec in specs:
-        if spec.kind != "agent":
+        if spec.is_baseline:
             continue
         for s in summary:
             if s["policy"] != spec.name:
@@ -149,12 +164,15 @@ def comparison_notes(summary, specs) -> list[str]:
                 f"J {100 * s['J']:.2f} %, mean WOB {s['mean_wob_kn']:.1f} kN ({dwob:+.1f} % of WOB_ref), "
                 f"ROP ratio {s['rop_ratio']:.3f}"
             ]
-            for b in base:
-                r = by.get((b.name, s["wob_kn"], s["rpm"]))
-                if r is None:
-                    continue
+            rivals = [r for r in (by.get((b.name, s["wob_kn"], s["rpm"])) for b in base) if r is not None]
+            for r in rivals:
                 verdict = "better than" if s["J"] < r["J"] else "worse than"
-                parts.append(f"{verdict} `{b.name}` (J {100 * r['J']:.2f} %, ROP ratio {r['rop_ratio']:.3f})")
+                parts.append(f"{verdict} `{r['policy']}` (J {100 * r['J']:.2f} %, ROP ratio {r['rop_ratio']:.3f})")
+            best = best_rival(rivals)
+            if best is not None:
+                ok = wins(s["J"], s["rop_ratio"], best["J"], best["rop_ratio"])
+                parts.append(f"{'wins' if ok else 'does not win'} against the best classical `{best['policy']}` "
+                             f"(lower J and ROP ratio >= its - {ROP_TOLERANCE})")
             notes.append(f"- **{spec.name}** at {s['wob_kn']:g} kN / {s['rpm']:g} rpm: " + "; ".join(parts) + ".")
     return notes
 
@@ -227,7 +245,7 @@ def write_report(
     ]
     for spec in specs:
         dts = sorted({s["control_dt"] for s in summary if s["policy"] == spec.name})
-        if spec.kind == "agent":
+        if not spec.is_baseline:
             lines.append(
                 f"- `{spec.name}`: {spec.describe(wobs[0])}; control tick {', '.join(f'{d:g}' for d in dts)} s"
             )

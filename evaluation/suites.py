@@ -151,7 +151,8 @@ def run_suite(specs: list[PolicySpec], plan: SuitePlan, log=print, rows: list | 
                             **tr["drawn"]})
             rows.extend(new)
             what = cases[0].label if len(cases) == 1 else f"{len(cases)} episodes"
-            log(f"[suite {plan.suite.name}] {spec.name:>18} {what}: J = {100 * np.mean([r['J'] for r in new]):.2f} % ({time.perf_counter() - t0:.1f} s)")
+            log(f"[suite {plan.suite.name}] {spec.name:>18} {what}: J = {100 * np.mean([r['J'] for r in new]):.2f} % "
+                f"({time.perf_counter() - t0:.1f} s)")
     return rows
 
 

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from evaluation.run import summarize
+from evaluation.wins import wins
 
 from .stats import interval, mean_std
 
@@ -39,8 +40,11 @@ def case_section(rows, kinds: dict[str, str]) -> dict[str, Any]:
     out = []
     for s in summary:
         b = best.get(float(s["wob_kn"]))
-        out.append({**s, "kind": kinds.get(s["policy"], "agent"), "best_baseline": b["policy"] if b else None,
-                    "best_baseline_J": b["J"] if b else None, "J_ratio": ratio(s["J"], b["J"] if b else None)})
+        kind = kinds.get(s["policy"], "agent")
+        out.append({**s, "kind": kind, "best_baseline": b["policy"] if b else None,
+                    "best_baseline_J": b["J"] if b else None, "J_ratio": ratio(s["J"], b["J"] if b else None),
+                    "wins": None if b is None or kind == "baseline" else wins(s["J"], s["rop_ratio"], b["J"],
+                                                                              b["rop_ratio"])})
     return {"rows": out, "best_baseline": [{"wob_kn": w, "policy": b["policy"], "J": b["J"],
                                             "rop_ratio": b["rop_ratio"]} for w, b in sorted(best.items())]}
 
@@ -80,8 +84,14 @@ def randomized_section(rows, policies: list[str], kinds: dict[str, str], wobs, r
     for j, w in enumerate(wobs):
         cands = [e for e in base if e["per_wob"][j]["mean"]["value"] is not None]
         best_w[w] = min(cands, key=lambda e: e["per_wob"][j]["mean"]["value"]) if cands else None
+    def pooled_rop(e):  # equal episodes per WOB: the mean over the episodes
+        return float(np.mean([p["metrics"]["rop_ratio"] for p in e["per_wob"]]))
+
     for e in entries:
         e["J_ratio"] = ratio(e["mean"]["value"], best["mean"]["value"] if best else None)
+        e["rop_ratio"] = pooled_rop(e)
+        e["wins"] = (None if best is None or e["kind"] == "baseline" else
+                     wins(e["mean"]["value"], e["rop_ratio"], best["mean"]["value"], pooled_rop(best)))
         for j, w in enumerate(wobs):
             b = best_w[w]
             pw = e["per_wob"][j]

@@ -28,6 +28,8 @@ from .runs import (
     rig_nominal_plan,
     rig_random_plan,
     rig_randomize,
+    rig_seed_block,
+    rig_test_seed,
     run_section,
     v0_plan,
 )
@@ -45,10 +47,11 @@ DESCRIPTION = """\
 Every shipped agent against every classical baseline, in one Markdown report with plots:
 (a) DrillString-v0 at the paper's WOBs 100/120/140/160 kN, 100 rpm, 100 s, under the env's one law (eq. 6);
 (b) DrillStringRig-v0: the nominal scenario at each WOB, and N seeded randomized episodes around each WOB
-(seeds 0..N-1, the rig's randomization as evaluate.py --env DrillStringRig-v0 --randomize); mean and IQM of
-J with 95 % stratified bootstrap intervals (rliable); (c) the training-seed spread of each algorithm from
-the <algo>_seed<k> run folders of --seed-runs (IQM with 95 % bootstrap intervals, mean +- sd, wall time
-from each run's timing.json). Every ratio is to the best classical baseline at the same WOB."""
+(reset seeds from rig-test's reserved test range of drill_env.protocol, never a trainer's; the rig's
+randomization as evaluate.py --env DrillStringRig-v0 --randomize; the nominal rig is inside the training
+box); mean and IQM of J with 95 % stratified bootstrap intervals (rliable); (c) the training-seed spread of
+each algorithm from the <algo>_seed<k> run folders of --seed-runs (IQM with 95 % bootstrap intervals, mean +-
+sd, wall time from each run's timing.json). Every ratio is to the best classical baseline at the same WOB."""
 
 EPILOG = """\
 Writes to --out: scoreboard.md (the report), scoreboard.json (every number), scoreboard.csv (every episode),
@@ -88,8 +91,9 @@ def check_args(args) -> dict[str, Any]:
                                                                  else DEFAULT_RIG_EPISODES)
     if n < 1:
         raise CLIError(f"--rig-episodes = {n} is out of range; allowed: integer >= 1")
-    if n > 2**31 - 1:
-        raise CLIError(f"--rig-episodes = {n} is out of range; allowed: integer in [1, 2**31 - 1]")
+    if n > rig_seed_block():
+        raise CLIError(f"--rig-episodes = {n} is out of range; allowed: integer in [1, {rig_seed_block()}] (the "
+                       "reserved test seeds of rig-test's randomized block)")
     if args.bootstrap_reps < 1:
         raise CLIError(f"--bootstrap-reps = {args.bootstrap_reps} is out of range; allowed: integer >= 1")
     baselines = list(BASELINES) if args.baselines is None else list(args.baselines)
@@ -103,7 +107,8 @@ def check_args(args) -> dict[str, Any]:
         raise CLIError("nothing to compare: --baselines and --agents are both empty; give at least one policy")
     check_output_dir(args.out, "--out")
     return {"law": LAW, "rpm": RPM, "wobs": list(WOBS), "t_end": QUICK_T_END if args.quick else T_END,
-            "rig_episodes": n, "rig_seed": 0, "rig_randomize": rig_randomize(), "bootstrap_reps": args.bootstrap_reps,
+            "rig_episodes": n, "rig_seed": rig_test_seed(), "rig_randomize": rig_randomize(),
+            "bootstrap_reps": args.bootstrap_reps,
             "quick": bool(args.quick), "baselines": baselines, "agents": agents}
 
 

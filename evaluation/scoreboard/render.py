@@ -13,6 +13,7 @@ import numpy as np
 from drill_env.metrics import METRIC_NAMES
 from evaluation.plan import DRAWN_COLUMNS
 from evaluation.report import BASELINE_KINDS, law_name, md_link
+from evaluation.run import COST_NAMES
 
 #: Columns of the (a) table after policy and WOB: (key, header, format); J-like keys are fractions.
 AGENT_COLUMNS = (
@@ -24,8 +25,17 @@ AGENT_COLUMNS = (
     ("min_bit_rpm", "min bit rpm", "{:.1f}"),
     ("max_torque_rate_knm_s", "peak \\|dT/dt\\| (kN·m/s)", "{:.0f}"),
     ("max_wob_rate_kn_s", "peak \\|dWOB/dt\\| (kN/s)", "{:.0f}"),
+    ("cost", "cost (ticks)", "{:.1f}"),
+    ("cost_reverse", "cost: reverse", "{:.1f}"),
+    ("cost_overspeed", "cost: overspeed", "{:.1f}"),
+    ("J_start", "J_start (%)", "{:.2f}"),
+    ("J_steady", "J_steady (%)", "{:.2f}"),
+    ("J_start_share", "J_start share", "{:.2f}"),
 )
-CSV_COLUMNS = ("section", "env_id", "policy", "wob_kn", "rpm", "episode", "seed", *METRIC_NAMES, "control_dt",
+#: Columns in percent (fractions in the board).
+PERCENT = ("J", "J_start", "J_steady")
+CSV_COLUMNS = ("section", "env_id", "policy", "wob_kn", "rpm", "episode", "seed", *METRIC_NAMES, *COST_NAMES,
+               "control_dt",
                "terminated", *DRAWN_COLUMNS)
 
 
@@ -67,8 +77,8 @@ def agent_table(board: dict[str, Any], agents_only: bool = False) -> str:
     (the README's table). ``board`` is what :func:`evaluation.scoreboard.build_board` returns or
     ``scoreboard.json`` holds (:func:`evaluation.scoreboard.load_board`)."""
     cells_of = _cells(board, "label_v0")
-    head = ["policy", "WOB (kN)"] + [h for _, h, _ in AGENT_COLUMNS]
-    lines = ["| " + " | ".join(head) + " |", "|---|---:|" + "---:|" * len(AGENT_COLUMNS)]
+    head = ["policy", "WOB (kN)"] + [h for _, h, _ in AGENT_COLUMNS] + [WINS_HEAD]
+    lines = ["| " + " | ".join(head) + " |", "|---|---:|" + "---:|" * len(AGENT_COLUMNS) + "---|"]
     rows = sorted(board["v0"]["rows"], key=lambda r: float(r["wob_kn"]))  # stable: policy order within a WOB
     for r in rows:
         best = r["policy"] == r["best_baseline"]
@@ -79,9 +89,18 @@ def agent_table(board: dict[str, Any], agents_only: bool = False) -> str:
             name = f"**{name}** (best classical)"
         cells = [name, f"{float(r['wob_kn']):g}"]
         for k, _, fmt in AGENT_COLUMNS:
-            cells.append(_fmt(fmt, r.get(k), 100.0 if k == "J" else 1.0))
+            cells.append(_fmt(fmt, r.get(k), 100.0 if k in PERCENT else 1.0))
+        cells.append(_wins(r.get("wins")))
         lines.append("| " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
+
+
+#: The column of the one rule for "wins" (:mod:`evaluation.wins`) against the best classical baseline.
+WINS_HEAD = "wins vs best classical (J lower, ROP >= its - 0.005)"
+
+
+def _wins(w) -> str:
+    return "–" if w is None else ("**yes**" if w else "no")
 
 
 def j_grid(rows: list[dict[str, Any]], labels: dict[str, str], wobs) -> str:
@@ -104,15 +123,15 @@ def j_grid(rows: list[dict[str, Any]], labels: dict[str, str], wobs) -> str:
 
 def randomized_table(rnd: dict[str, Any], labels: dict[str, str], wobs) -> str:
     lines = ["| policy | mean J (%) [95 % CI] | x best classical | IQM J (%) [95 % CI] | "
-             + " | ".join(f"{w:g} kN mean [CI]" for w in wobs) + " |",
-             "|---|---:|---:|---:|" + "---:|" * len(wobs)]
+             + " | ".join(f"{w:g} kN mean [CI]" for w in wobs) + " | mean ROP ratio | wins on the set's mean |",
+             "|---|---:|---:|---:|" + "---:|" * len(wobs) + "---:|---|"]
     for e in rnd["policies"]:
         name = _cell(labels, e["policy"])
         if e["policy"] == rnd["best_baseline"]:
             name = f"**{name}** (best classical)"
         per = [_pct(p["mean"]) for p in e["per_wob"]]
         lines.append(f"| {name} | {_pct(e['mean'])} | {_fmt('{:.2f}', e['J_ratio'])} | {_pct(e['iqm'])} | "
-                     + " | ".join(per) + " |")
+                     + " | ".join(per) + f" | {_fmt('{:.3f}', e.get('rop_ratio'))} | {_wins(e.get('wins'))} |")
     return "\n".join(lines) + "\n"
 
 
@@ -121,7 +140,8 @@ def randomized_plausibility(rnd: dict[str, Any], labels: dict[str, str]) -> str:
     cols = [c for c in AGENT_COLUMNS if c[0] not in ("J", "J_ratio")]
     lines = ["| policy | " + " | ".join(h for _, h, _ in cols) + " |", "|---|" + "---:|" * len(cols)]
     for e in rnd["policies"]:
-        vals = [_fmt(fmt, float(np.mean([p["metrics"][k] for p in e["per_wob"]]))) for k, _, fmt in cols]
+        vals = [_fmt(fmt, float(np.mean([p["metrics"].get(k, float("nan")) for p in e["per_wob"]])),
+                     100.0 if k in PERCENT else 1.0) for k, _, fmt in cols]
         lines.append(f"| {_cell(labels, e['policy'])} | " + " | ".join(vals) + " |")
     return "\n".join(lines) + "\n"
 
@@ -228,8 +248,9 @@ def write_markdown(path: Path, board: dict[str, Any], out: Path, plots: list[str
         f"- Bit-rock law, the same for every policy and episode: {law_name(s['law'])} (`friction_source={s['law']}`).",
         f"- (a) `DrillString-v0`: WOB_ref {lw} kN, omega_ref {s['rpm']:g} rpm, {s['t_end']:g} s from the env's "
         "start, one deterministic episode each (reset seed 0).",
-        f"- (b) `DrillStringRig-v0`: the nominal scenario (no randomization) at each WOB, and {n} randomized "
-        f"episodes around each WOB (reset seeds {s['rig_seed']}..{s['rig_seed'] + n - 1}, the same draws for every "
+        f"- (b) `DrillStringRig-v0`: the nominal scenario (no randomization; inside the training box) at each WOB, "
+        f"and {n} randomized episodes around each WOB (reset seeds {s['rig_seed']}..{s['rig_seed'] + n - 1}, "
+        "rig-test's reserved test seeds (`drill_env.protocol`), no trainer's; the same draws for every "
         f"policy; WOB_ref and omega_ref are the case's, the rest drawn as `evaluate.py --env DrillStringRig-v0 "
         f"--randomize`: {s['rig_randomize']}); {len(wobs) * n} episodes per policy.",
         f"- (c) training seeds: the `<algo>_seed<k>` run folders of `{board['seeds']['dir']}` on (a)'s scenarios.",
@@ -248,7 +269,7 @@ def write_markdown(path: Path, board: dict[str, Any], out: Path, plots: list[str
     if "bit_rpm_v0.png" in plots:
         lines += [f"![bit rpm, best agent vs best baseline, v0]({link('bit_rpm_v0.png')})", ""]
     labels_rig = _cells(board, "label_rig")
-    lines += ["## (b) DrillStringRig-v0", "", "### Nominal scenario", "",
+    lines += ["## (b) DrillStringRig-v0", "", "### Nominal scenario (inside the training box)", "",
               j_grid(board["rig"]["nominal"]["rows"], labels_rig, wobs),
               f"### {n} randomized episodes around each WOB", "",
               randomized_table(board["rig"]["randomized"], labels_rig, wobs),

@@ -22,6 +22,23 @@ T_END = 100.0
 LAW = "eq6"
 
 
+def rig_test_seed() -> int:
+    """The first reset seed of the randomized episodes: rig-test's reserved block (:mod:`drill_env.protocol`), not
+    the trainers' seeds 0, 1, ... (the rig trainers reset their first episodes with those)."""
+    from drill_env.protocol import suite
+
+    return min(c.seed for c in suite("rig-test").cases if c.context is None)
+
+
+def rig_seed_block() -> int:
+    """How many seeds rig-test's randomized block holds from :func:`rig_test_seed` (before the nominal block)."""
+    from drill_env.protocol import suite
+
+    s = suite("rig-test")
+    nominal = min(c.seed for c in s.cases if c.context is not None)
+    return nominal - rig_test_seed()
+
+
 def rig_randomize() -> dict[str, Any]:
     """The rig's domain randomization around a case, as ``evaluate.py --env DrillStringRig-v0 --randomize``:
     the preset's draws with WOB_ref and omega_ref left to the case."""
@@ -41,8 +58,10 @@ def rig_nominal_plan(t_end: float = T_END) -> EvalPlan:
                     randomize=None)
 
 
-def rig_random_plan(episodes: int, t_end: float = T_END, seed: int = 0) -> EvalPlan:
-    """(b) randomized: ``episodes`` seeded episodes (seeds seed..seed+episodes-1) around each paper WOB."""
+def rig_random_plan(episodes: int, t_end: float = T_END, seed: int | None = None) -> EvalPlan:
+    """(b) randomized: ``episodes`` seeded episodes (seeds seed..seed+episodes-1; default from
+    :func:`rig_test_seed`, the protocol's reserved test seeds) around each paper WOB."""
+    seed = rig_test_seed() if seed is None else seed
     return EvalPlan(wobs=list(WOBS), rpms=[RPM], t_end=t_end, extra={"friction_source": LAW}, env_id=RIG_ENV_ID,
                     randomize=rig_randomize(), episodes=episodes, seed=seed)
 
