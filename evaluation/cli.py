@@ -286,7 +286,7 @@ def run_suite_cli(args) -> int:
     print(f"{protocol_line()}: suite {plan.suite.name} on {plan.env_id}, {len(plan.cases)} cases"
           + (f" ({plan.subset})" if plan.subset else ""))
     t0 = time.perf_counter()
-    check_suite(specs, plan)
+    check_suite(specs, plan, log=lambda m: print(m, file=sys.stderr))
     print(f"[suite] checked (and tuned) in {time.perf_counter() - t0:.0f} s", file=sys.stderr)
     rows: list = []
     partial = ""

@@ -125,13 +125,18 @@ def groups(plan: SuitePlan) -> list[tuple[dict[str, Any], list[Case]]]:
     return list(out.values())
 
 
-def check_suite(specs: list[PolicySpec], plan: SuitePlan) -> None:
+def check_suite(specs: list[PolicySpec], plan: SuitePlan, log=None) -> None:
     """Fail fast: every (policy, case group) env builds and every agent fits it (a tuned baseline is tuned
-    here, then read from its cache)."""
-    for spec in specs:
-        for _, cases in groups(plan):
+    here, then read from its cache). Case by case, every policy on each: a run stopped during the tunings
+    leaves the first cases tuned for every baseline (``--limit`` runs them from the cache)."""
+    for _, cases in groups(plan):
+        for spec in specs:
+            t0 = time.perf_counter()
             env, _ = open_case(spec, case_env_kwargs(spec, cases[0], plan.env_id), plan.env_id)
             env.close()
+            if log is not None and spec.is_baseline:
+                what = cases[0].label if len(cases) == 1 else "the randomized episodes"
+                log(f"[suite {plan.suite.name}] {spec.name} built for {what} in {time.perf_counter() - t0:.1f} s")
 
 
 def run_suite(specs: list[PolicySpec], plan: SuitePlan, log=print, rows: list | None = None) -> list[dict[str, Any]]:

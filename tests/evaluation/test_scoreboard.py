@@ -15,7 +15,7 @@ import pytest
 
 from evaluation import scoreboard
 from evaluation.scoreboard.discover import agent_info, seed_runs
-from evaluation.scoreboard.runs import rig_randomize
+from evaluation.scoreboard.runs import rig_randomize, rig_test_seed
 from evaluation.scoreboard.stats import interval
 from tests.conftest import one_line
 
@@ -58,7 +58,8 @@ def test_end_to_end_outputs(quick_board):
         assert (out / name).stat().st_size > 0, name
     md = (out / "scoreboard.md").read_text()
     assert "python -m evaluation.scoreboard --quick --baselines pi" in md
-    assert "eq. (6)" in md and "seeds 0..2" in md
+    seed0 = rig_test_seed()
+    assert "eq. (6)" in md and f"seeds {seed0}..{seed0 + 2}" in md and "inside the training box" in md
     assert "`cmaes_v0` (warm-started)" in md and "`cmaes_v0` (warm-started, trained on v0)" in md
     assert "![J per WOB on DrillString-v0](J_v0.png)" in md
     assert scoreboard.agent_table(board) in md  # the README's table is the report's
@@ -80,6 +81,25 @@ def test_end_to_end_outputs(quick_board):
         rows = list(csv.DictReader(fh))
     assert {r["section"] for r in rows} == {"v0", "rig_nominal", "rig_randomized", "seed_runs"}
     assert sum(r["section"] == "rig_randomized" for r in rows) == 2 * 4 * 3
+    # issue 16: the randomized rig episodes use rig-test's reserved seeds, never a trainer's (0, 1, ...)
+    from drill_env.protocol import TEST_SEEDS, TRAINING_SEEDS, suite
+
+    rig_test = {c.seed for c in suite("rig-test").cases if c.context is None}
+    seeds = {int(r["seed"]) for r in rows if r["section"] == "rig_randomized"}
+    assert seeds <= rig_test and all(x in TEST_SEEDS and x not in TRAINING_SEEDS for x in seeds)
+    # the cost and the J split are columns of every table; the rule for wins flags each agent
+    for col in ("cost (ticks)", "cost: reverse", "cost: overspeed", "J_start (%)", "J_steady (%)", "J_start share",
+                "wins vs best classical", "wins on the set's mean"):
+        assert col in md, col
+    from evaluation.wins import wins
+
+    for r in board["v0"]["rows"]:
+        if r["kind"] == "agent":
+            b = next(x for x in board["v0"]["best_baseline"] if x["wob_kn"] == r["wob_kn"])
+            assert r["wins"] == wins(r["J"], r["rop_ratio"], b["J"], b["rop_ratio"])
+        else:
+            assert r["wins"] is None
+    assert all(np.isfinite(float(r["cost"])) and float(r["cost"]) >= 0 for r in rows)
 
 
 def test_seed_spread(quick_board):
@@ -136,7 +156,7 @@ def test_j_equals_agents_evaluation(quick_board):
     for r in rows:
         assert abs(nominal[(r["policy"], 160.0)] - r["J"]) <= 1e-12
     plan = EvalPlan(wobs=[140.0], rpms=[100.0], t_end=QUICK_T_END, env_id="DrillStringRig-v0",
-                    randomize=rig_randomize(), episodes=3)
+                    randomize=rig_randomize(), episodes=3, seed=rig_test_seed())
     rows, _ = evaluate(specs, plan, **quiet)
     with open(out / "scoreboard.csv") as fh:
         csv_rows = [r for r in csv.DictReader(fh) if r["section"] == "rig_randomized" and float(r["wob_kn"]) == 140]
