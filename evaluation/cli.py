@@ -156,7 +156,7 @@ def plan_from_args(args) -> EvalPlan:
             raise CLIError(f"--env-kwargs: set {k} with its own option, not through --env-kwargs")
     randomize = None
     if args.randomize is not None:
-        randomize = parse_kv(args.randomize, "--randomize") or default_randomize(args.env)
+        randomize = parse_kv(args.randomize, "--randomize") or default_randomize(args.env or ENV_IDS[0])
     return EvalPlan(
         wobs=list(args.wob_kn),
         rpms=list(args.rpm),
@@ -168,7 +168,7 @@ def plan_from_args(args) -> EvalPlan:
         deterministic=not args.stochastic,
         allow_interface_change=args.allow_interface_change,
         allow_bare_model=args.allow_bare_model,
-        env_id=args.env,
+        env_id=args.env or ENV_IDS[0],
     )
 
 
