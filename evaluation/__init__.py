@@ -2,8 +2,8 @@
 (:mod:`agents`) -- on the same scenarios, seeds and bit-rock law. It sits above both
 (``drill_env <- baselines <- agents <- evaluation <- scripts``); nothing below imports it.
 
-- :mod:`evaluation.plan`: policy resolution (baseline names, agent folders, ``module:Name`` objects) and the plan of cases and
-  seeds, checked before any episode runs
+- :mod:`evaluation.plan`: policy resolution (baseline names, agent folders, ``module:Name`` objects) and the
+  plan of cases and seeds, checked before any episode runs
 - :mod:`evaluation.run`: the episodes of a plan (batched on the native vector env through
   :mod:`drill_env.rollout`), one row of metrics per policy, case and episode, the means per case
 - :mod:`evaluation.suites`: ``evaluate.py --suite NAME``, every policy on a benchmark suite of

@@ -11,8 +11,8 @@ baseline evaluated.
   runs them on the rig the shipped rig agents were trained on. A baseline's design on the randomized block is
   that of the env's nominal scenario (the rig's default 120 kN / 100 rpm, its lags, sensor noise and delay
   for ``observer-lqr-tuned``; the kernel tuners ``pi-tuned`` / ``dynwob-tuned`` see the lags, slew limits
-  and anti-reverse, not the sensor noise or delay), the drawn targets reaching every policy through the observation; on the nominal rows it is that
-  of the row's WOB.
+  and anti-reverse, not the sensor noise or delay), the drawn targets reaching every policy through the
+  observation; on the nominal rows it is that of the row's WOB.
 * ``limit``: the first N cases of the suite (of the randomized block on ``rig-test``, the nominal rows all
   kept), labelled a subset in every output.
 """
