@@ -139,7 +139,8 @@ def headline(board: dict[str, Any]) -> list[str]:
         return min(ags, key=lambda r: r["J"]) if ags else None
 
     for title, sec, key in (("DrillString-v0", v0, "label_v0"),
-                            ("DrillStringRig-v0 nominal", board["rig"]["nominal"], "label_rig")):
+                            ("DrillStringRig-v0 nominal (inside the training box)", board["rig"]["nominal"],
+                             "label_rig")):
         parts = []
         for b in sec["best_baseline"]:
             a = best_agent(sec["rows"], b["wob_kn"])
