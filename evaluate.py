@@ -2,6 +2,7 @@
 
     python evaluate.py --policy pi dynwob agents/pretrained/sac --out results/eval_demo
     python evaluate.py --env DrillStringRig-v0 --policy pi dynwob softspeed --episodes 25 --randomize
+    python evaluate.py --suite rig-test --policy dynwob-tuned my_package.module:MyPolicy   (drill_env.protocol)
     python evaluate.py --scoreboard [...]        (python -m evaluation.scoreboard)
 
 The thin entry point of :mod:`evaluation.cli` (``--help`` lists the options; the module docstring says what is
