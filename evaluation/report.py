@@ -12,6 +12,15 @@ import numpy as np
 
 from evaluation.plan import DRAWN_COLUMNS, EvalPlan, PolicySpec
 
+#: The safety cost and J-split columns every table ends with (evaluate's tables and the scoreboard's).
+COST_SPLIT_COLUMNS = (
+    ("cost", "cost (ticks)", "{:.1f}"),
+    ("cost_reverse", "cost: reverse", "{:.1f}"),
+    ("cost_overspeed", "cost: overspeed", "{:.1f}"),
+    ("J_start", "J_start (%)", "{:.2f}"),
+    ("J_steady", "J_steady (%)", "{:.2f}"),
+    ("J_start_share", "J_start share", "{:.2f}"),
+)
 TABLE_COLUMNS = (  # (metric, header, format)
     ("J", "J (%)", "{:.2f}"),
     ("stick_fraction", "stick fraction", "{:.3f}"),
@@ -20,12 +29,7 @@ TABLE_COLUMNS = (  # (metric, header, format)
     ("max_torque_knm", "max table torque (kN·m)", "{:.2f}"),
     ("mean_wob_kn", "mean WOB (kN)", "{:.1f}"),
     ("rop_ratio", "ROP ratio", "{:.3f}"),
-    ("cost", "cost (ticks)", "{:.1f}"),
-    ("cost_reverse", "cost: reverse", "{:.1f}"),
-    ("cost_overspeed", "cost: overspeed", "{:.1f}"),
-    ("J_start", "J_start (%)", "{:.2f}"),
-    ("J_steady", "J_steady (%)", "{:.2f}"),
-    ("J_start_share", "J_start share", "{:.2f}"),
+    *COST_SPLIT_COLUMNS,
 )
 #: Columns shown in percent (fractions in the data).
 PERCENT = ("J", "J_start", "J_steady")

@@ -12,7 +12,7 @@ import numpy as np
 
 from drill_env.metrics import METRIC_NAMES
 from evaluation.plan import DRAWN_COLUMNS
-from evaluation.report import BASELINE_KINDS, law_name, md_link
+from evaluation.report import BASELINE_KINDS, COST_SPLIT_COLUMNS, PERCENT, law_name, md_link
 from evaluation.run import COST_NAMES
 
 #: Columns of the (a) table after policy and WOB: (key, header, format); J-like keys are fractions.
@@ -25,15 +25,8 @@ AGENT_COLUMNS = (
     ("min_bit_rpm", "min bit rpm", "{:.1f}"),
     ("max_torque_rate_knm_s", "peak \\|dT/dt\\| (kN·m/s)", "{:.0f}"),
     ("max_wob_rate_kn_s", "peak \\|dWOB/dt\\| (kN/s)", "{:.0f}"),
-    ("cost", "cost (ticks)", "{:.1f}"),
-    ("cost_reverse", "cost: reverse", "{:.1f}"),
-    ("cost_overspeed", "cost: overspeed", "{:.1f}"),
-    ("J_start", "J_start (%)", "{:.2f}"),
-    ("J_steady", "J_steady (%)", "{:.2f}"),
-    ("J_start_share", "J_start share", "{:.2f}"),
+    *COST_SPLIT_COLUMNS,
 )
-#: Columns in percent (fractions in the board).
-PERCENT = ("J", "J_start", "J_steady")
 CSV_COLUMNS = ("section", "env_id", "policy", "wob_kn", "rpm", "episode", "seed", *METRIC_NAMES, *COST_NAMES,
                "control_dt",
                "terminated", *DRAWN_COLUMNS)
