@@ -224,10 +224,14 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
       its own (commanded) torque takes over, or turns backwards at the rating when the string overpowers it
       (events located in the kernel, :mod:`drill_env.kernel`). `info["torque_table"]` and observation 4 are
       the drive's torque, holding torque included.
-    * `randomize`: None or a dict with any of `wob_kn: (lo, hi)`, `rpm: (lo, hi)`, `initial_rpm: (lo, hi)`
-      (inside the ranges above), `friction_scale: x` in [0, 0.5] (a1, a2, beta each scaled by a factor
+    * `randomize`: None, `"train"` or a dict with any of `wob_kn`, `rpm`, `initial_rpm` -- each `(lo, hi)`
+      (uniform) or `{"choice": [v, ...]}` (uniform among the values: one `rng.integers` draw), inside the
+      ranges above -- `friction_scale: x` in [0, 0.5] (a1, a2, beta each scaled by a factor
       drawn in [1 - x, 1 + x], times `friction_factors`) and `actuator_scale: x` in [0, 0.5] (tau_T and
-      tau_W likewise). Rig-v0:
+      tau_W likewise). `"train"` is the benchmark's training grid (:data:`drill_env.protocol.TRAINING_GRID`,
+      :func:`drill_env.protocol.grid_randomize`): WOB_ref {100, 120, 140, 160} kN, w_ref {60, 80, 100, 120}
+      rpm and initial speed {50, 70, 90} rpm as choices, `friction_scale` 0.15 (no `actuator_scale`; on the
+      rig it replaces the registered randomization). Rig-v0:
       `{"wob_kn": (100, 160), "rpm": (60, 120), "initial_rpm": (50, 90), "friction_scale": 0.15,
       "actuator_scale": 0.3}`.
     * `friction_factors` and `string_length_m` set a context off the paper's nominal one (the benchmark

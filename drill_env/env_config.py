@@ -19,13 +19,14 @@ import numpy as np
 
 from . import simulate as _sim
 from .params import LIMITS, TABLE2_FRICTION, Actuators, BitRockLaw, Scenario
+from .protocol import TRAIN_RANDOMIZE, grid_randomize
 
 OBS_MODES = ("surface", "full")
 #: The bit-rock laws an env episode can follow (one for the whole episode, never switched).
 FRICTION_SOURCES = ("eq6", "table2")
 RANDOMIZE_KEYS = ("wob_kn", "rpm", "initial_rpm", "friction_scale", "actuator_scale")
 OPTION_KEYS = ("wob_kn", "rpm", "initial_rpm", "randomize")
-_RANGED = ("wob_kn", "rpm", "initial_rpm")  # settings that randomize draws as (low, high)
+_RANGED = ("wob_kn", "rpm", "initial_rpm")  # settings that randomize draws as (low, high) or a choice
 _SCALES = ("friction_scale", "actuator_scale")  # settings that randomize draws as factors in [1 - x, 1 + x]
 
 #: Reset-info entries describing the episode (the draws and the rig parameters), all floats.
@@ -61,11 +62,29 @@ def _check(limit: str, name: str, value: Any) -> float:
         raise ValueError(f"{exc}; allowed: {lim}") from None
 
 
+_RANDOMIZE_ALLOWED = (f"None, {TRAIN_RANDOMIZE!r} (the training grid of drill_env.protocol) or a dict with keys in "
+                      f"{', '.join(RANDOMIZE_KEYS)}")
+
+
+def _normalize_choice(key: str, val: Any) -> dict[str, tuple[float, ...]]:
+    lim = LIMITS[key]
+    c = val.get("choice") if len(val) == 1 else None
+    if c is None or isinstance(c, (str, bytes)) or not hasattr(c, "__len__") or len(c) < 1:
+        raise ValueError(f"randomize[{key!r}] = {val!r} is not allowed; allowed: {{'choice': [v, ...]}} (at least "
+                         f"one value in {lim}) or a (low, high) pair")
+    return {"choice": tuple(lim.check(f"randomize[{key!r}]['choice'][{i}]", v) for i, v in enumerate(c))}
+
+
 def _normalize_randomize(r: Any) -> dict[str, Any] | None:
+    """``randomize`` checked: None; ``"train"`` (:func:`drill_env.protocol.grid_randomize` of the training grid);
+    or a dict -- wob_kn / rpm / initial_rpm each a (low, high) pair (uniform) or ``{"choice": [v, ...]}``
+    (uniform among the values), friction_scale / actuator_scale a number x (factors in [1 - x, 1 + x])."""
     if r is None:
         return None
+    if isinstance(r, str) and r == TRAIN_RANDOMIZE:
+        r = grid_randomize()
     if not isinstance(r, Mapping):
-        raise ValueError(f"randomize must be None or a dict with keys in {RANDOMIZE_KEYS}, got {r!r}")
+        raise ValueError(f"randomize = {r!r} is not allowed; allowed: {_RANDOMIZE_ALLOWED}")
     out: dict[str, Any] = {}
     for key, val in r.items():
         if key not in RANDOMIZE_KEYS:
@@ -76,14 +95,26 @@ def _normalize_randomize(r: Any) -> dict[str, Any] | None:
                 out[key] = x
             continue
         lim = LIMITS[key]
+        if isinstance(val, Mapping):
+            out[key] = _normalize_choice(key, val)
+            continue
         if isinstance(val, (str, bytes)) or not hasattr(val, "__len__") or len(val) != 2:
-            raise ValueError(f"randomize[{key!r}] must be a (low, high) pair in {lim}, got {val!r}")
+            raise ValueError(f"randomize[{key!r}] must be a (low, high) pair in {lim} or {{'choice': [v, ...]}}, "
+                             f"got {val!r}")
         a = lim.check(f"randomize[{key!r}][0]", val[0])
         b = lim.check(f"randomize[{key!r}][1]", val[1])
         if a > b:
             raise ValueError(f"randomize[{key!r}] = {tuple(val)!r} has low > high")
         out[key] = (a, b)
     return out or None
+
+
+def _draw(rng: np.random.Generator, spec) -> float:
+    """One ranged quantity: ``rng.uniform(low, high)`` of a pair, or one ``rng.integers`` index of a choice."""
+    if isinstance(spec, Mapping):
+        c = spec["choice"]
+        return float(c[int(rng.integers(len(c)))])
+    return float(rng.uniform(*spec))
 
 
 @dataclass(frozen=True)
@@ -263,13 +294,14 @@ class Episode:
 def draw_system(cfg: EnvConfig, rng: np.random.Generator) -> Episode:
     """One episode, drawn from ``rng`` in a fixed order (each draw only if that quantity is randomized).
 
-    Uniform draws: WOB_ref, omega_ref, initial rpm (``randomize`` pairs); the friction scale factors of
+    Uniform draws: WOB_ref, omega_ref, initial rpm (``randomize`` pairs: ``rng.uniform``; choices: one
+    ``rng.integers`` index each); the friction scale factors of
     a1, a2, beta in [1 - x, 1 + x] (``friction_scale`` x; times the nominal ``friction_factors``); the scale
     factors of the torque and WOB lags (``actuator_scale``); then, with ``sensor_noise`` > 0, the integer key
     of the noise stream.
     """
     r = cfg.randomize or {}
-    vals = {key: float(rng.uniform(*r[key])) if key in r else getattr(cfg, key) for key in _RANGED}
+    vals = {key: _draw(rng, r[key]) if key in r else getattr(cfg, key) for key in _RANGED}
     x = r.get("friction_scale", 0.0)
     s1, s2, s3 = (float(v) for v in rng.uniform(1.0 - x, 1.0 + x, size=3)) if x > 0.0 else (1.0, 1.0, 1.0)
     if cfg.friction_factors != (1.0, 1.0, 1.0):  # the nominal factors, times the drawn ones

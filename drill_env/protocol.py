@@ -140,6 +140,19 @@ TRAINING_GRID = Grid(wob_kn=(100.0, 120.0, 140.0, 160.0), rpm=(60.0, 80.0, 100.0
                      initial_rpm=(50.0, 70.0, 90.0), friction_scale=0.15)
 
 
+#: The env ``randomize`` value that means the training grid (env kwarg and reset option, on both ids).
+TRAIN_RANDOMIZE = "train"
+
+
+def grid_randomize(grid: Grid = TRAINING_GRID) -> dict[str, Any]:
+    """The env ``randomize`` dict that draws ``grid``: a uniform choice of WOB_ref, omega_ref and initial speed
+    among its nodes (one ``rng.integers`` each) and friction factors in [1 - x, 1 + x] (``friction_scale``).
+    ``randomize="train"`` is this dict of :data:`TRAINING_GRID` (no ``actuator_scale``: on the rig, give the
+    dict with it added to keep the lags randomized)."""
+    return {"wob_kn": {"choice": list(grid.wob_kn)}, "rpm": {"choice": list(grid.rpm)},
+            "initial_rpm": {"choice": list(grid.initial_rpm)}, "friction_scale": grid.friction_scale}
+
+
 @dataclass(frozen=True)
 class Context:
     """A drilling context: WOB_ref, omega_ref, initial free rotation, the friction factors of a1, a2, beta
@@ -271,6 +284,31 @@ def suite(name: str) -> Suite:
 
 
 # --------------------------------------------------------------------------------------------------
+# selection: best-model choice and early stopping, on reserved selection seeds
+
+#: Episodes of a selection set (:func:`selection_cases`) unless a trainer asks for another number.
+SELECTION_EPISODES = 16
+#: The selection sets a trainer may name (its config's ``selection``): ``train-grid`` -- contexts of the
+#: training grid drawn by ``randomize="train"`` (node and friction factors from each reset seed) on the env of
+#: the trainer; ``env-random`` -- the trainer's env with its own (registered or configured) randomization
+#: (the rig's, for a rig agent). Both reset with seeds from :data:`SELECTION_SEEDS`, never a test seed.
+SELECTIONS = ("train-grid", "env-random")
+
+
+def selection_cases(name: str, env_id: str = V0_ID, n: int = SELECTION_EPISODES) -> tuple[Case, ...]:
+    """The ``n`` selection episodes of the selection set ``name`` (:data:`SELECTIONS`) on ``env_id``: reset
+    seeds ``SELECTION_SEEDS.start + k``; the env kwargs the set adds to the trainer's interface
+    (``randomize`` for ``train-grid``, nothing for ``env-random``). ValueError for an unknown name."""
+    if name not in SELECTIONS:
+        raise ValueError(f"unknown selection {name!r}; allowed: {', '.join(SELECTIONS)}")
+    if isinstance(n, bool) or not isinstance(n, int) or n < 1:
+        raise ValueError(f"selection episodes = {n!r} is out of range; allowed: integer >= 1")
+    kw = {"randomize": TRAIN_RANDOMIZE} if name == "train-grid" else {}
+    return tuple(Case(label=f"{name} selection, seed {s}", env_id=env_id, env_kwargs={**kw, "t_end": T_END}, seed=s)
+                 for s in SELECTION_SEEDS.seeds(n))
+
+
+# --------------------------------------------------------------------------------------------------
 # leaks
 
 
@@ -330,6 +368,7 @@ def seed_leaks(sources: Iterable[TrainingSource], reserved: SeedRange = TEST_SEE
 
 
 __all__ = ["PROTOCOL_NAME", "PROTOCOL_VERSION", "SeedRange", "TRAINING_SEEDS", "SELECTION_SEEDS", "TEST_SEEDS",
-           "Interval", "Grid", "TRAINING_GRID", "Context", "Case", "Suite", "SUITES", "suite", "V0_TEST_CONTEXTS",
+           "Interval", "Grid", "TRAINING_GRID", "TRAIN_RANDOMIZE", "grid_randomize", "SELECTIONS",
+           "SELECTION_EPISODES", "selection_cases", "Context", "Case", "Suite", "SUITES", "suite", "V0_TEST_CONTEXTS",
            "V0_OOD_CONTEXTS", "PAPER_CONTEXTS", "RIG_TEST_EPISODES", "TrainingSource", "DIM_NAMES",
            "context_leaks", "seed_leaks"]

@@ -19,6 +19,7 @@ from agents.direct.features import INITS, PolicyConfig
 from agents.direct.policy import policy_file
 from drill_env.cli import CLIError
 from drill_env.files import display_path
+from drill_env.protocol import TRAIN_RANDOMIZE, TRAINING_GRID, V0_ID
 
 ALGO = "cmaes"
 PROG = "train.py"
@@ -69,15 +70,45 @@ def check_keys(d: dict[str, Any], where: str) -> None:
         raise CLIError(f"{where} has unknown key {unknown[0]!r}; allowed: {', '.join(DEFAULTS)}")
 
 
-def scenarios_of(cfg: dict[str, Any]) -> list[tuple[float, float]]:
-    """The (WOB_ref kN, omega_ref rpm) training scenarios: every WOB with every rpm."""
+def scenarios_of(cfg: dict[str, Any]) -> list[tuple[float, ...]]:
+    """The training scenarios: every WOB_ref (kN) with every omega_ref (rpm) -- and with every initial speed
+    (rpm) when ``train_scenarios`` gives ``initial_rpm`` -- as (WOB, rpm) or (WOB, rpm, initial rpm) tuples.
+    ``train_scenarios: train`` is every node of the protocol's training grid
+    (:data:`drill_env.protocol.TRAINING_GRID`: 4 WOBs x 4 rpms x 3 initial speeds = 48)."""
     ts = cfg["train_scenarios"]
-    if not isinstance(ts, dict) or set(ts) - {"wob_kn", "rpm"} or not ts.get("wob_kn") or not ts.get("rpm"):
-        raise CLIError(f"train_scenarios = {ts!r}: expected {{wob_kn: [kN, ...], rpm: [rpm, ...]}}")
+    if ts == TRAIN_RANDOMIZE:
+        g = TRAINING_GRID
+        ts = {"wob_kn": g.wob_kn, "rpm": g.rpm, "initial_rpm": g.initial_rpm}
+    if not isinstance(ts, dict) or set(ts) - {"wob_kn", "rpm", "initial_rpm"} or not ts.get("wob_kn") \
+            or not ts.get("rpm") or ("initial_rpm" in ts and not ts["initial_rpm"]):
+        raise CLIError(f"train_scenarios = {ts!r} is not allowed; allowed: {TRAIN_RANDOMIZE!r} (the protocol's "
+                       f"training grid) or {{wob_kn: [kN, ...], rpm: [rpm, ...]}}, optionally with initial_rpm: "
+                       f"[rpm, ...]")
     try:
+        if "initial_rpm" in ts:
+            return [(float(w), float(r), float(i)) for w in ts["wob_kn"] for r in ts["rpm"] for i in ts["initial_rpm"]]
         return [(float(w), float(r)) for w in ts["wob_kn"] for r in ts["rpm"]]
     except (TypeError, ValueError):
         raise CLIError(f"train_scenarios = {ts!r}: WOBs and rpms must be numbers") from None
+
+
+def grid_env_kwargs(cfg: dict[str, Any], env_id: str) -> dict[str, Any]:
+    """The env kwargs of a config: with ``train_scenarios: train`` on ``DrillString-v0`` and no ``randomize``
+    given, the grid's continuous part is added -- friction factors in [0.85, 1.15] drawn from each reset
+    seed (``randomize: {friction_scale: 0.15}``); the rig draws its own."""
+    kw = dict(cfg["env_kwargs"] or {})
+    if cfg["train_scenarios"] == TRAIN_RANDOMIZE and env_id == V0_ID and "randomize" not in kw:
+        kw["randomize"] = {"friction_scale": TRAINING_GRID.friction_scale}
+    return kw
+
+
+def scenario_options(sc: tuple[float, ...] | dict[str, Any]) -> dict[str, Any]:
+    """The reset options of one scenario: a training scenario (:func:`scenarios_of`) pins its WOB_ref,
+    omega_ref (and initial speed) -- what the env still randomizes (friction, lags) is drawn from the reset
+    seed; a mapping (a selection case) is the options themselves."""
+    if isinstance(sc, dict):
+        return dict(sc)
+    return dict(zip(("wob_kn", "rpm", "initial_rpm")[:len(sc)], sc, strict=True))
 
 
 def validate(cfg: dict[str, Any]) -> None:
@@ -138,6 +169,7 @@ def resolve_config(args) -> dict[str, Any]:
         cfg["init"] = args.init
     if args.checkpoint_every is not None:
         cfg["checkpoint_every"] = args.checkpoint_every
+    cfg["env_kwargs"] = grid_env_kwargs(cfg, args.env)
     cfg["penalties"] = {k: float((cfg["penalties"] or {}).get(k, 0.0)) for k in PENALTY_KEYS} | {
         k: v for k, v in (cfg["penalties"] or {}).items() if k not in PENALTY_KEYS}
     validate(cfg)
@@ -166,9 +198,9 @@ def env_config(env_id: str, env_kwargs: dict[str, Any]):
 def check_scenarios(cfg: dict[str, Any], ec) -> None:
     """CLIError unless every training scenario is a valid reset of the env of ``ec`` (its EnvConfig): WOB_ref
     and omega_ref in the env's ranges (checked before the run folder exists, not at the first reset)."""
-    for w, r in scenarios_of(cfg):
+    for sc in scenarios_of(cfg):
         try:
-            ec.with_options({"wob_kn": w, "rpm": r})
+            ec.with_options(scenario_options(sc))
         except (ValueError, TypeError) as exc:
             raise CLIError(f"train_scenarios: {exc}") from None
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.direct.config import Interrupted
+from agents.direct.config import Interrupted, scenario_options
 from agents.direct.features import PolicyConfig, act, new_history
 from drill_env.cli import CLIError
 
@@ -26,7 +26,8 @@ class EvalSpec:
 
     env_id: str
     env_kwargs: dict[str, Any]
-    scenarios: tuple[tuple[float, float], ...]
+    #: per scenario: (WOB_ref kN, omega_ref rpm[, initial rpm]) pinned by the reset options, or a dict of options
+    scenarios: tuple[tuple[float, ...] | dict[str, Any], ...]
     policy: dict[str, Any]
     penalties: dict[str, float] = field(default_factory=dict)
     parallel: bool | None = None  #: the vector env's numba threads (None: its own rule)
@@ -112,9 +113,9 @@ class BatchEvaluator:
         ref_power = np.zeros(n)  # WOB_ref w_ref of each row
         obs = None
         u = env.unwrapped if hasattr(env, "unwrapped") else env
-        for s, (wob, rpm) in enumerate(self.spec.scenarios):
+        for s, sc in enumerate(self.spec.scenarios):
             mask = scen == s
-            obs, info = env.reset(seed=seed_rows, options={"wob_kn": wob, "rpm": rpm, "reset_mask": mask})
+            obs, info = env.reset(seed=seed_rows, options={**scenario_options(sc), "reset_mask": mask})
             w_ref = u.omega_ref
             e0[mask] = np.abs(info["omega_bit"][mask] - w_ref[mask]) / w_ref[mask]
             ref_power[mask] = (u.wob_ref * w_ref)[mask]

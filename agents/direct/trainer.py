@@ -83,8 +83,8 @@ def seeds_for(cfg: dict[str, Any], generation: int, n_scenarios: int) -> list[in
     return [base + s for s in range(n_scenarios)]
 
 
-def _scenario_key(wob: float, rpm: float) -> str:
-    return f"{wob:g}kN_{rpm:g}rpm"
+def _scenario_key(wob: float, rpm: float, initial_rpm: float | None = None) -> str:
+    return f"{wob:g}kN_{rpm:g}rpm" + ("" if initial_rpm is None else f"_from{initial_rpm:g}rpm")
 
 
 def policy_meta(cfg: dict[str, Any], scenarios, generation: int, fitness: float, J, what: str) -> dict[str, Any]:
@@ -97,7 +97,7 @@ def policy_meta(cfg: dict[str, Any], scenarios, generation: int, fitness: float,
         "seed": cfg["seed"],
         "generation": generation,
         "fitness": float(fitness),
-        "train_J": {_scenario_key(w, r): float(j) for (w, r), j in zip(scenarios, J, strict=True)} if J is not None
+        "train_J": {_scenario_key(*sc): float(j) for sc, j in zip(scenarios, J, strict=True)} if J is not None
         else None,
         "env_kwargs": cfg["env_kwargs"],
     }
@@ -140,7 +140,7 @@ class Trainer:
     def _log_generation(self, g: int, res: EvalResult, pop: int, sigma: float, wall: float) -> dict[str, Any]:
         fit = res.fitness
         ib = int(np.argmin(fit[:pop]))
-        wobs = sorted({w for w, _ in self.scenarios})
+        wobs = sorted({sc[0] for sc in self.scenarios})
         row: dict[str, Any] = {
             "generation": g,
             "fitness_best": float(fit[ib]),
@@ -153,14 +153,14 @@ class Trainer:
         if res.J.shape[0] > pop:
             row["J_mean_policy"] = float(res.J[pop].mean())
         for w in wobs:
-            sel = [i for i, (ww, _) in enumerate(self.scenarios) if ww == w]
+            sel = [i for i, sc in enumerate(self.scenarios) if sc[0] == w]
             row[f"J_best_{w:g}kN"] = float(res.J[ib, sel].mean())
             if res.rop is not None:
                 row[f"rop_best_{w:g}kN"] = float(res.rop[ib, sel].mean())
             if res.J.shape[0] > pop:
                 row[f"J_mean_policy_{w:g}kN"] = float(res.J[pop, sel].mean())
-        for i, (ww, rr) in enumerate(self.scenarios):  # per scenario: what the time to beat the baselines reads
-            row[f"J_best_{_scenario_key(ww, rr)}"] = float(res.J[ib, i])
+        for i, sc in enumerate(self.scenarios):  # per scenario: what the time to beat the baselines reads
+            row[f"J_best_{_scenario_key(*sc)}"] = float(res.J[ib, i])
         row["wall_s"] = self.state.wall_s
         row["gen_wall_s"] = wall
         row["env_steps"] = self.state.env_steps

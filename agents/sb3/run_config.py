@@ -35,6 +35,7 @@ from agents.sb3.envs import (
 )
 from drill_env.cli import CLIError
 from drill_env.files import check_output_dir, display_path
+from drill_env.protocol import TRAIN_RANDOMIZE, grid_randomize
 
 # --------------------------------------------------------------------------------------------------
 
@@ -123,6 +124,8 @@ def merge_env_kwargs(yaml_kwargs: dict[str, Any], cli_kwargs: dict[str, Any]) ->
                            f"one or the other")
         return out
     rand = yaml_kwargs.get("randomize")
+    if rand == TRAIN_RANDOMIZE and any(k in cli_kwargs for k in RANDOMIZED_SCENARIO):
+        rand = grid_randomize()  # the grid's dict, so that a pinned quantity drops out of it
     if "randomize" not in cli_kwargs and isinstance(rand, dict):
         fixed = [k for k in RANDOMIZED_SCENARIO if k in cli_kwargs and k in rand]
         if fixed:

@@ -285,3 +285,30 @@ def test_shipped_policy_reproduces_its_training_J(name, init):
         env = gym.make("DrillString-v0", wob_kn=wob, rpm=100.0, **agent.env_kwargs)
         assert episode_j(env, agent, seed=0) == meta["train_J"][f"{wob:g}kN_100rpm"]
         env.close()
+
+
+def test_train_grid_scenarios_pin_the_node_and_draw_friction_from_the_seed():
+    """train_scenarios: train = the 48 nodes of the protocol's training grid; on v0 the friction factors are
+    drawn from each reset seed (grid_env_kwargs); a batched (WOB, rpm, initial rpm) row equals the single env
+    reset with those options."""
+    from agents.direct.config import DEFAULTS, grid_env_kwargs, scenarios_of
+    from drill_env.protocol import TRAINING_GRID as G
+
+    cfg = {**DEFAULTS, "train_scenarios": "train"}
+    scen = scenarios_of(cfg)
+    assert len(scen) == 48 and set(scen) == {(w, r, i) for w in G.wob_kn for r in G.rpm for i in G.initial_rpm}
+    kw = grid_env_kwargs(cfg, "DrillString-v0")
+    assert kw == {"randomize": {"friction_scale": 0.15}} and grid_env_kwargs(cfg, "DrillStringRig-v0") == {}
+    assert grid_env_kwargs({**cfg, "env_kwargs": {"randomize": None}}, "DrillString-v0") == {"randomize": None}
+    pcfg = PolicyConfig()
+    params = candidates(pcfg, "dynwob", n=1)
+    two = ((100.0, 60.0, 90.0), (160.0, 120.0, 50.0))
+    res = BatchEvaluator(EvalSpec("DrillString-v0", {"t_end": 1.0, **kw}, two, pcfg.to_dict(), {})).evaluate(
+        params, [5, 6])
+    for s, (w, r, i) in enumerate(two):
+        env = gym.make("DrillString-v0", t_end=1.0, **kw)
+        opts = {"wob_kn": w, "rpm": r, "initial_rpm": i}
+        info = env.reset(seed=5 + s, options=opts)[1]
+        assert info["initial_rpm"] == i and info["scale_a1"] != 1.0
+        assert res.J[0, s] == episode_j(env, DirectPolicy(pcfg, params[0]), seed=5 + s, options=opts)
+        env.close()

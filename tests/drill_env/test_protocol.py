@@ -32,8 +32,16 @@ FRICTION_DIMS = ("friction_a1", "friction_a2", "friction_beta")
 
 def _randomize(env_id: str, kwargs: dict) -> dict:
     if "randomize" in kwargs:
-        return dict(kwargs["randomize"] or {})
+        r = kwargs["randomize"]
+        return P.grid_randomize() if r == P.TRAIN_RANDOMIZE else dict(r or {})
     return dict(RIG_RANDOMIZE) if env_id == P.RIG_ID else {}
+
+
+def _ranged_dim(spec) -> P.Dim:
+    """A randomized WOB / rpm / initial speed: a choice is a discrete set, a (low, high) pair an interval."""
+    if isinstance(spec, dict):
+        return tuple(float(v) for v in spec["choice"])
+    return P.Interval(*(float(v) for v in spec))
 
 
 def _dims(env_id: str, kwargs: dict, pinned: dict | None = None) -> dict:
@@ -45,7 +53,7 @@ def _dims(env_id: str, kwargs: dict, pinned: dict | None = None) -> dict:
         if key in pinned:
             return tuple(float(v) for v in pinned[key])
         if key in r:
-            return P.Interval(*(float(v) for v in r[key]))
+            return _ranged_dim(r[key])
         return (float(kwargs.get(key, getattr(EnvConfig, key))),)
 
     x = float(r.get("friction_scale", 0.0))
@@ -59,15 +67,16 @@ def _dims(env_id: str, kwargs: dict, pinned: dict | None = None) -> dict:
 def cmaes_sources(name: str, cfg: dict, env_id: str) -> list[P.TrainingSource]:
     """CMA-ES: every generation resets the train_scenarios rows (reset options wob_kn, rpm) with
     agents.direct.trainer.seeds_for; the best is selected on the same rows (its fitness)."""
-    from agents.direct.config import DEFAULTS
+    from agents.direct.config import DEFAULTS, grid_env_kwargs, scenarios_of
     from agents.direct.trainer import seeds_for
 
     cfg = {**copy.deepcopy(DEFAULTS), "seed": 0, **cfg}
-    ts = cfg["train_scenarios"]
-    n = len(ts["wob_kn"]) * len(ts["rpm"])
+    scen = scenarios_of(cfg)
+    n = len(scen)
     first, last = seeds_for(cfg, 0, n), seeds_for(cfg, int(cfg["generations"]) - 1, n)
     span = (min(first + last), max(first + last) + 1)
-    dims = _dims(env_id, cfg["env_kwargs"] or {}, {"wob_kn": ts["wob_kn"], "rpm": ts["rpm"]})
+    pinned = {k: sorted({sc[i] for sc in scen}) for i, k in enumerate(("wob_kn", "rpm", "initial_rpm")[:len(scen[0])])}
+    dims = _dims(env_id, grid_env_kwargs(cfg, env_id), pinned)
     return [P.TrainingSource(f"{name} (cmaes)", env_id, dims, (span,), role)
             for role in ("training", "selection")]
 
@@ -288,3 +297,26 @@ def test_fast_kernel_matches_the_reference_on_the_ood_strings(length):
     fast = simulate(Scenario(t_end=5.0), ctrl, **kw)
     ref = simulate(Scenario(t_end=5.0), ctrl, integrator="reference", **kw)
     assert float(fast["omega_bit"][0, -1]) == pytest.approx(float(ref["omega_bit"][0, -1]), rel=1e-4)
+
+
+def test_the_train_split_has_no_context_leak_while_a_box_over_the_same_ranges_has():
+    """randomize="train" (and CMA-ES train_scenarios: train) draws only grid nodes: no v0-test context; a
+    continuous box over the same ranges covers every one of them; a choice holding v0-test values leaks."""
+    g = P.TRAINING_GRID
+    split = {"algo": "sac", "n_envs": 8, "env_kwargs": {"randomize": P.TRAIN_RANDOMIZE}}
+    assert P.context_leaks(sb3_sources("split-sac", split, P.V0_ID)) == []
+    assert P.context_leaks(sb3_sources("split-sac", {**split, "env_kwargs": {"randomize": P.grid_randomize()}},
+                                       P.V0_ID)) == []
+    assert P.context_leaks(cmaes_sources("split-cmaes", {"algo": "cmaes", "train_scenarios": "train"}, P.V0_ID)) == []
+    box = {"algo": "sac", "n_envs": 8, "env_kwargs": {"randomize": {
+        "wob_kn": [min(g.wob_kn), max(g.wob_kn)], "rpm": [min(g.rpm), max(g.rpm)],
+        "initial_rpm": [min(g.initial_rpm), max(g.initial_rpm)], "friction_scale": g.friction_scale}}}
+    assert len(P.context_leaks(sb3_sources("box-sac", box, P.V0_ID))) == len(P.V0_TEST_CONTEXTS)
+    leaky = {"algo": "sac", "n_envs": 8, "env_kwargs": {"randomize": {
+        **P.grid_randomize(), "wob_kn": {"choice": [100, 110]}, "rpm": {"choice": [70, 80]},
+        "initial_rpm": {"choice": [60, 80]}}}}
+    lines = P.context_leaks(sb3_sources("leaky-choice", leaky, P.V0_ID))
+    assert len(lines) == 2 and all("110 kN, 70 rpm" in s for s in lines), lines  # from 60 and from 80 rpm
+    # CMA-ES on the grid's nodes with friction drawn: grid_env_kwargs adds the friction range on v0
+    src = cmaes_sources("split-cmaes", {"algo": "cmaes", "train_scenarios": "train"}, P.V0_ID)[0]
+    assert src.dims["initial_rpm"] == g.initial_rpm and src.dims["friction_a1"] == P.Interval(0.85, 1.15)
