@@ -29,6 +29,7 @@ CONFIG_KEYS = (
     "eval_freq",
     "eval_wob_kn",
     "eval_episodes",
+    "selection",
     "n_eval_envs",
     "checkpoint_freq",
     "vec_env",

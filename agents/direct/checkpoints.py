@@ -95,6 +95,12 @@ class TrainState:
     best_J: list | None = None  #: J per scenario of the best
     best_generation: int = 0  #: 1-based generation of the best (0: none yet)
     best_what: str = ""  #: "candidate" or "distribution mean"
+    #: with a ``selection``: the policy of the lowest selection fitness (what best_policy.json holds)
+    sel_params: np.ndarray | None = None
+    sel_fitness: float = math.inf
+    sel_J: list | None = None  #: J per selection episode of the selected policy
+    sel_generation: int = 0
+    sel_what: str = ""
     history: list[float] = field(default_factory=list)  #: best-so-far fitness after each generation
     wall_s: float = 0.0  #: training wall time over all invocations
     env_steps: int = 0

@@ -19,7 +19,7 @@ from agents.direct.features import INITS, PolicyConfig
 from agents.direct.policy import policy_file
 from drill_env.cli import CLIError
 from drill_env.files import display_path
-from drill_env.protocol import TRAIN_RANDOMIZE, TRAINING_GRID, V0_ID
+from drill_env.protocol import SELECTIONS, TRAIN_RANDOMIZE, TRAINING_GRID, V0_ID, selection_cases
 
 ALGO = "cmaes"
 PROG = "train.py"
@@ -45,6 +45,10 @@ DEFAULTS: dict[str, Any] = {
     "plateau_generations": 0,
     "plateau_tol": 1e-4,
     "cma_options": {},
+    # model selection on a protocol selection set (drill_env.protocol.SELECTIONS; null: the best training fitness)
+    "selection": None,
+    "selection_episodes": 16,
+    "selection_every": 10,
 }
 PENALTY_KEYS = ("torque_rate", "wob_rate", "rop_shortfall", "rop_floor")
 
@@ -102,6 +106,15 @@ def grid_env_kwargs(cfg: dict[str, Any], env_id: str) -> dict[str, Any]:
     return kw
 
 
+def selection_scenarios(cfg: dict[str, Any]) -> tuple[tuple[dict[str, Any], ...], list[int]]:
+    """The selection set of a config (``selection``, ``selection_episodes``): per episode its reset options
+    (``train-grid``: ``randomize="train"``; ``env-random``: none, the env's own randomization) and its reset
+    seed from :data:`drill_env.protocol.SELECTION_SEEDS`; on the training env's horizon."""
+    cases = selection_cases(cfg["selection"], cfg.get("env_id", V0_ID), int(cfg["selection_episodes"]))
+    return (tuple({k: v for k, v in c.env_kwargs.items() if k != "t_end"} for c in cases),
+            [c.seed for c in cases])
+
+
 def scenario_options(sc: tuple[float, ...] | dict[str, Any]) -> dict[str, Any]:
     """The reset options of one scenario: a training scenario (:func:`scenarios_of`) pins its WOB_ref,
     omega_ref (and initial speed) -- what the env still randomizes (friction, lags) is drawn from the reset
@@ -123,6 +136,11 @@ def validate(cfg: dict[str, Any]) -> None:
     integer("checkpoint_every", 1)
     integer("keep_checkpoints", 1)
     integer("plateau_generations", 0)
+    integer("selection_episodes", 1)
+    integer("selection_every", 1)
+    if cfg["selection"] is not None and cfg["selection"] not in SELECTIONS:
+        raise CLIError(f"selection = {cfg['selection']!r} is not allowed; allowed: {', '.join(SELECTIONS)} (or null: "
+                       f"the best training fitness)")
     if cfg["popsize"] is not None:
         integer("popsize", 2)
     for key in ("sigma0", "plateau_tol"):

@@ -31,6 +31,15 @@ max(0, ``rop_floor`` - ROP ratio), the ROP ratio mean(WOB w_b) / (WOB_ref w_ref)
 rule over the ticks; :func:`drill_env.metrics.rop_ratio` is its trapezoidal twin) -- so a policy cannot buy J
 by drilling with less WOB (the issue 10 rule "ROP ratio >= the baseline's").
 
+**Selection** (``selection: train-grid`` or ``env-random``, :data:`drill_env.protocol.SELECTIONS`; default
+null: ``best_policy.json`` is the best training fitness seen). Every ``selection_every`` generations and at the
+last one, the generation's best candidate, the distribution mean and the best training fitness so far are scored
+on ``selection_episodes`` episodes reset with seeds from :data:`drill_env.protocol.SELECTION_SEEDS` (train-grid:
+contexts of the training grid drawn by ``randomize="train"``; env-random: the env's own randomization) on the
+training horizon, with the training penalties; ``best_policy.json`` is the lowest selection fitness, ``best.json``
+says which and keeps the training best beside it. Never a test seed. Its wall time and env steps count in the
+run's.
+
 **Run folder** (the SB3 agents' layout, :mod:`agents.rundir`): ``config.yml``, ``command.txt`` (one line
 per start / resume), ``tb/`` (TensorBoard: ``train/fitness_best``, ``train/fitness_mean``, ``train/J_best``,
 ``train/J_best_<W>kN`` (the generation's best candidate, mean over the training rpms), ``train/J_mean_policy``
@@ -66,6 +75,7 @@ from agents.direct.config import (
     Interrupted,
     policy_config,
     scenarios_of,
+    selection_scenarios,
 )
 from agents.direct.evaluator import BatchEvaluator, EvalResult, EvalSpec, RayEvaluator
 from agents.direct.policy import RUN_POLICY_FILE, DirectPolicy
@@ -119,6 +129,11 @@ class Trainer:
                            f"{self.pcfg.n_params}")
         self.spec = EvalSpec(cfg["env_id"], dict(cfg["env_kwargs"]), tuple(self.scenarios), self.pcfg.to_dict(),
                              dict(cfg["penalties"]))
+        self.sel_evaluator, self.sel_seeds = None, []
+        if cfg.get("selection"):  # model selection on the protocol's selection seeds, in this process
+            sel_scen, self.sel_seeds = selection_scenarios(cfg)
+            self.sel_evaluator = BatchEvaluator(EvalSpec(cfg["env_id"], dict(cfg["env_kwargs"]), sel_scen,
+                                                         self.pcfg.to_dict(), dict(cfg["penalties"])))
         self.backend = backend
         if backend == "ray":
             self.evaluator = RayEvaluator(self.spec, ray_address, ray_cpus)
@@ -201,8 +216,35 @@ class Trainer:
             else:
                 path.unlink()
 
+    def _select(self, candidates: list[tuple[str, np.ndarray]]) -> dict[str, float]:
+        """Score ``candidates`` ((what, params)) on the selection set; keep the lowest selection fitness in the
+        state. Interrupted propagates (the generation is re-run on resume)."""
+        st = self.state
+        t0 = time.perf_counter()
+        res = self.sel_evaluator.evaluate(np.vstack([p for _, p in candidates]), self.sel_seeds, stop=self.stop)
+        st.wall_s += time.perf_counter() - t0  # selection is part of the training's wall time
+        st.env_steps += res.env_steps
+        fit = res.fitness
+        for i, (what, params) in enumerate(candidates):
+            if fit[i] < st.sel_fitness:
+                st.sel_fitness, st.sel_params = float(fit[i]), params.copy()
+                st.sel_J, st.sel_generation, st.sel_what = [float(j) for j in res.J[i]], st.generation, what
+        return {"selection_fitness_best": float(fit.min()), "selection_fitness_best_so_far": st.sel_fitness}
+
     def _save_best(self) -> None:
         st = self.state
+        if st.sel_params is not None:  # selected on the selection set
+            meta = {**policy_meta(self.cfg, self.scenarios, st.sel_generation, math.nan, None,
+                                  f"selected on {self.cfg['selection']} (selection seeds): the {st.sel_what} of "
+                                  f"generation {st.sel_generation}"),
+                    "selection": self.cfg["selection"], "selection_fitness": st.sel_fitness,
+                    "selection_seeds": [int(self.sel_seeds[0]), int(self.sel_seeds[-1])]}
+            DirectPolicy(self.pcfg, st.sel_params, meta).save(self.run_paths.root / RUN_POLICY_FILE)
+            best = {"generation": st.sel_generation, "selection": self.cfg["selection"],
+                    "selection_fitness": st.sel_fitness, "selection_J_mean": float(np.mean(st.sel_J)),
+                    "what": st.sel_what, "train_best": {"generation": st.best_generation, "fitness": st.best_fitness}}
+            _atomic_write(self.run_paths.best_json, (json.dumps(best, indent=1) + "\n").encode())
+            return
         if st.best_params is None:
             return
         meta = policy_meta(self.cfg, self.scenarios, st.best_generation, st.best_fitness, st.best_J,
@@ -265,6 +307,22 @@ class Trainer:
                 st.history.append(st.best_fitness)
                 row = self._log_generation(st.generation + 1, res, pop, float(st.es.sigma), wall)
                 st.generation += 1
+                if self.sel_evaluator is not None and (st.generation % int(cfg["selection_every"]) == 0
+                                                       or st.generation >= total):
+                    cands = [("candidate", X[int(np.argmin(fit[:pop]))]), ("distribution mean", np.asarray(st.es.mean))]
+                    cands.append(("best training fitness", st.best_params))
+                    try:
+                        sel = self._select(cands)
+                    except (Interrupted, KeyboardInterrupt):
+                        reason = "interrupted"
+                        break
+                    improved = True
+                    sel_msg = (f"[cmaes] selection on {cfg['selection']}: best "
+                               f"{100 * sel['selection_fitness_best']:.2f} %, best so far "
+                               f"{100 * sel['selection_fitness_best_so_far']:.2f} % (generation "
+                               f"{st.sel_generation}, {st.sel_what})")
+                else:
+                    sel_msg = ""
                 if improved:
                     self._save_best()
                 snapshot, snap_gen = st.dumps(), st.generation
@@ -280,6 +338,8 @@ class Trainer:
                          f"{100 * st.best_fitness:.2f} %, J {100 * row['J_best_so_far']:.2f} %, "
                          f"sigma {row['sigma']:.4f}, {wall:.1f} s "
                          f"({row['env_steps_per_s']:.0f} env-steps/s)")
+                if sel_msg:
+                    self.log(sel_msg)
                 if last:
                     break
                 if self.stop():

@@ -39,6 +39,11 @@ class PaperEvalCallback(BaseCallback):
     time on the env's native vector env when ``n_eval_envs > 1`` (``vector_env``). With ``wob_kn`` (a list
     of WOB_ref values, kN) the policy is also run at each of them, logging ``eval/J_<W>kN`` and their mean
     ``eval/J_mean``, and the best model is the one with the lowest J_mean.
+
+    With ``seeds`` (a protocol selection set, :func:`agents.sb3.envs.selection_seeds`: reset seeds from
+    :data:`drill_env.protocol.SELECTION_SEEDS` of an evaluation env that draws its contexts, e.g.
+    ``randomize="train"``) the episodes are those resets, with no reset options and no ``wob_kn`` list:
+    ``eval/J`` is their mean J and selects the best model.
     """
 
     def __init__(
@@ -52,9 +57,13 @@ class PaperEvalCallback(BaseCallback):
         wob_kn: list[float] | None = None,
         vector_env=None,
         history_lags: tuple[int, ...] = (),
+        seeds: list[int] | None = None,
     ):
         super().__init__(verbose)
         self.history_lags = tuple(history_lags)
+        self.seeds = None if seeds is None else [int(s) for s in seeds]
+        if self.seeds is not None and wob_kn:
+            raise ValueError("PaperEvalCallback: selection seeds and wob_kn are exclusive")
         self.wob_kn = [float(w) for w in (wob_kn or [])]
         self.paper_wob_kn = float(eval_env.unwrapped.scenario.wob_kn)
         self.select_key = "J_mean" if self.wob_kn else "J"
@@ -136,8 +145,10 @@ class PaperEvalCallback(BaseCallback):
 
     def _episodes(self, wob_kn: float) -> list[dict[str, np.ndarray]]:
         policy = SB3OnRaw(self.model, live_normalizer(self.model), self.history_lags)
-        seeds = [self.seed + ep for ep in range(self.n_episodes)]
-        options = {"wob_kn": wob_kn}
+        if self.seeds is not None:  # a selection set: the env draws each episode's context from its seed
+            seeds, options = self.seeds, None
+        else:
+            seeds, options = [self.seed + ep for ep in range(self.n_episodes)], {"wob_kn": wob_kn}
         if self.vector_env is not None:
             return run_episodes_vec(self.vector_env, policy, seeds, options=options)
         return [run_episode(self.eval_env, policy, seed=s, options=options) for s in seeds]

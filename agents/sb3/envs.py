@@ -9,6 +9,7 @@ from typing import Any
 from agents.envs import PAPER_SCENARIO, make_env, make_kwargs
 from agents.rundir import first_line as _first_line
 from agents.sb3.hyperparams import normalize_kwargs
+from drill_env import ENV_ID
 from drill_env.cli import CLIError
 
 #: How ``train.py`` vectorizes the training envs (the config's ``vec_env``): ``native`` -- the env's own vector
@@ -108,9 +109,40 @@ def make_eval_env(cfg: dict[str, Any]):
 
 def eval_env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
     """The env kwargs of a run's evaluations: the training env's interface on the paper scenario
-    (:data:`PAPER_SCENARIO`, no randomization), overridden by the config's ``eval_env_kwargs``."""
+    (:data:`PAPER_SCENARIO`, no randomization), overridden by the config's ``eval_env_kwargs``; with a
+    ``selection`` (:func:`selection_env_kwargs`), its randomization on top."""
     interface = {k: v for k, v in cfg["env_kwargs"].items() if k != "randomize"}
-    return {**interface, **PAPER_SCENARIO, **(cfg.get("eval_env_kwargs") or {})}
+    out = {**interface, **PAPER_SCENARIO, **(cfg.get("eval_env_kwargs") or {})}
+    if cfg.get("selection"):
+        out.pop("randomize", None)
+        out.update(selection_env_kwargs(cfg))
+    return out
+
+
+def selection_env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
+    """The env kwargs a config's ``selection`` (:data:`drill_env.protocol.SELECTIONS`) adds to the evaluation
+    env: ``train-grid`` -- ``randomize="train"``; ``env-random`` -- the training env's ``randomize`` (none
+    given: the registered one, so nothing). CLIError for an unknown name."""
+    from drill_env.protocol import SELECTIONS, selection_cases
+
+    name = cfg.get("selection")
+    if name not in SELECTIONS:
+        raise CLIError(f"selection = {name!r} is not allowed; allowed: {', '.join(SELECTIONS)} (or absent: the "
+                       f"paper scenario)")
+    kw = {k: v for k, v in selection_cases(name, cfg.get("env_id", ENV_ID), 1)[0].env_kwargs.items() if k != "t_end"}
+    if name == "env-random" and "randomize" in cfg["env_kwargs"]:
+        kw["randomize"] = cfg["env_kwargs"]["randomize"]
+    return kw
+
+
+def selection_seeds(cfg: dict[str, Any]) -> list[int] | None:
+    """The reset seeds of a config's selection episodes (``eval_episodes`` of them from
+    :data:`drill_env.protocol.SELECTION_SEEDS`), or None without a ``selection``."""
+    from drill_env.protocol import selection_cases
+
+    if not cfg.get("selection"):
+        return None
+    return [c.seed for c in selection_cases(cfg["selection"], cfg.get("env_id", ENV_ID), int(cfg["eval_episodes"]))]
 
 
 def make_eval_vector_env(cfg: dict[str, Any]):

@@ -32,10 +32,11 @@ from agents.rundir import (
 from agents.sb3.envs import (
     history_lags,
     resolve_vec_env,
+    selection_env_kwargs,
 )
 from drill_env.cli import CLIError
 from drill_env.files import check_output_dir, display_path
-from drill_env.protocol import TRAIN_RANDOMIZE, grid_randomize
+from drill_env.protocol import SELECTION_EPISODES, TRAIN_RANDOMIZE, grid_randomize
 
 # --------------------------------------------------------------------------------------------------
 
@@ -70,6 +71,12 @@ def resolve_config(args) -> dict[str, Any]:
     cfg.setdefault("n_timesteps", 100_000)
     cfg.setdefault("eval_freq", 10_000)
     cfg.setdefault("checkpoint_freq", 50_000)
+    if cfg.get("selection") is not None:
+        selection_env_kwargs({**cfg, "env_id": args.env})  # CLIError for an unknown name
+        cfg.setdefault("eval_episodes", SELECTION_EPISODES)
+        if cfg.get("eval_wob_kn"):
+            print(f"[train] note: selection {cfg['selection']} replaces eval_wob_kn {cfg['eval_wob_kn']}", flush=True)
+            cfg.pop("eval_wob_kn")
     cfg.setdefault("eval_episodes", 1)
     cfg.setdefault("n_eval_envs", 1)
     if isinstance(cfg["n_timesteps"], float) and cfg["n_timesteps"].is_integer():  # rl-zoo writes 1e6

@@ -65,6 +65,7 @@ from agents.sb3.envs import (
     make_eval_env,
     make_eval_vector_env,
     make_training_env,
+    selection_seeds,
 )
 from agents.sb3.hyperparams import algo_class, algo_kwargs, check_hyperparameters
 from agents.sb3.run_config import open_run
@@ -200,6 +201,7 @@ def build_callbacks(cfg: dict[str, Any], run: RunPaths, eval_env, eval_vec):
                 run.root,
                 n_episodes=int(cfg.get("eval_episodes", 1)),
                 seed=cfg["seed"],
+                seeds=selection_seeds(cfg),
                 verbose=1,
                 wob_kn=cfg.get("eval_wob_kn"),
                 vector_env=eval_vec,

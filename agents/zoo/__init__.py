@@ -18,8 +18,8 @@ from __future__ import annotations
 from typing import Any
 
 #: Keys of our YAML sections that rl-zoo does not know (train.py's own).
-TRAIN_PY_ONLY = ("eval_env_kwargs", "eval_freq", "eval_wob_kn", "eval_episodes", "n_eval_envs", "checkpoint_freq",
-                 "warmup", "vec_env", "obs_history")
+TRAIN_PY_ONLY = ("eval_env_kwargs", "eval_freq", "eval_wob_kn", "eval_episodes", "selection", "n_eval_envs",
+                 "checkpoint_freq", "warmup", "vec_env", "obs_history")
 
 
 def zoo_hyperparams(algo: str) -> dict[str, dict[str, Any]]:

@@ -312,3 +312,36 @@ def test_train_grid_scenarios_pin_the_node_and_draw_friction_from_the_seed():
         assert info["initial_rpm"] == i and info["scale_a1"] != 1.0
         assert res.J[0, s] == episode_j(env, DirectPolicy(pcfg, params[0]), seed=5 + s, options=opts)
         env.close()
+
+
+def test_selection_on_selection_seeds_picks_best_policy(tmp_path):
+    """selection: train-grid scores candidates on grid contexts reset from SELECTION_SEEDS; best_policy.json is
+    the lowest selection fitness, and its J there (single env, the same resets) is best.json's."""
+    from drill_env.protocol import SELECTION_SEEDS, TEST_SEEDS
+
+    run = tmp_path / "run"
+    rc = train.main(["--algo", "cmaes", "--run-dir", str(run), "--generations", "2", "--env-kwargs", "t_end=1",
+                     "--params", "popsize=3", "train_scenarios={wob_kn: [120], rpm: [100]}", "selection=train-grid",
+                     "selection_episodes=3", "selection_every=1", "penalties={rop_shortfall: 0}"])
+    assert rc == 0
+    best = json.loads((run / "best.json").read_text())
+    assert best["selection"] == "train-grid" and best["generation"] in (1, 2)
+    pol = json.loads((run / "best_policy.json").read_text())
+    lo, hi = pol["selection_seeds"]
+    assert lo == SELECTION_SEEDS.start and hi == lo + 2 and hi not in TEST_SEEDS
+    agent = load_agent(run)
+    js = []
+    for s in SELECTION_SEEDS.seeds(3):
+        env = gym.make("DrillString-v0", t_end=1.0)
+        js.append(episode_j(env, agent.policy, seed=s, options={"randomize": "train"}))
+        env.close()
+    assert best["selection_J_mean"] == pytest.approx(float(np.mean(js)), rel=1e-12)
+    assert best["selection_fitness"] == pytest.approx(float(np.mean(js)), rel=1e-12)  # no penalty
+
+
+def test_bad_selection_is_one_line(tmp_path, capsys):
+    rc = train.main(["--algo", "cmaes", "--run-dir", str(tmp_path / "r"), *TINY, "selection=v0-test"])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["train.py: error: selection = 'v0-test' is not allowed; allowed: train-grid, env-random (or null: "
+                   "the best training fitness)"]

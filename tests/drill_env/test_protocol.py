@@ -65,8 +65,9 @@ def _dims(env_id: str, kwargs: dict, pinned: dict | None = None) -> dict:
 
 
 def cmaes_sources(name: str, cfg: dict, env_id: str) -> list[P.TrainingSource]:
-    """CMA-ES: every generation resets the train_scenarios rows (reset options wob_kn, rpm) with
-    agents.direct.trainer.seeds_for; the best is selected on the same rows (its fitness)."""
+    """CMA-ES: every generation resets the train_scenarios rows (reset options wob_kn, rpm[, initial_rpm]) with
+    agents.direct.trainer.seeds_for; the best is selected on the same rows (its fitness), or with a
+    ``selection`` on the protocol's selection set (selection seeds)."""
     from agents.direct.config import DEFAULTS, grid_env_kwargs, scenarios_of
     from agents.direct.trainer import seeds_for
 
@@ -77,8 +78,15 @@ def cmaes_sources(name: str, cfg: dict, env_id: str) -> list[P.TrainingSource]:
     span = (min(first + last), max(first + last) + 1)
     pinned = {k: sorted({sc[i] for sc in scen}) for i, k in enumerate(("wob_kn", "rpm", "initial_rpm")[:len(scen[0])])}
     dims = _dims(env_id, grid_env_kwargs(cfg, env_id), pinned)
-    return [P.TrainingSource(f"{name} (cmaes)", env_id, dims, (span,), role)
-            for role in ("training", "selection")]
+    train = P.TrainingSource(f"{name} (cmaes)", env_id, dims, (span,))
+    if not cfg.get("selection"):  # the best training fitness: selected on the training rows
+        return [train, P.TrainingSource(f"{name} (cmaes)", env_id, dims, (span,), "selection")]
+    from agents.direct.config import selection_scenarios
+
+    opts, seeds = selection_scenarios({**cfg, "env_id": env_id})
+    kw = {**grid_env_kwargs(cfg, env_id), **opts[0]}  # the reset options' randomize replaces the env's
+    return [train, P.TrainingSource(f"{name} (cmaes selection)", env_id, _dims(env_id, kw),
+                                    ((min(seeds), max(seeds) + 1),), "selection")]
 
 
 def sb3_sources(name: str, cfg: dict, env_id: str) -> list[P.TrainingSource]:
@@ -89,7 +97,15 @@ def sb3_sources(name: str, cfg: dict, env_id: str) -> list[P.TrainingSource]:
     seed, kwargs = int(cfg.get("seed", 0)), cfg.get("env_kwargs") or {}
     train = P.TrainingSource(f"{name} (sb3)", env_id, _dims(env_id, kwargs),
                              ((seed, seed + int(cfg["n_envs"])),))
-    ev = eval_env_kwargs({"env_kwargs": kwargs, "eval_env_kwargs": cfg.get("eval_env_kwargs")})
+    ecfg = {"env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": cfg.get("eval_env_kwargs"),
+            "selection": cfg.get("selection"), "eval_episodes": cfg.get("eval_episodes", P.SELECTION_EPISODES)}
+    ev = eval_env_kwargs(ecfg)
+    if cfg.get("selection"):  # a protocol selection set: the eval env draws contexts from selection seeds
+        from agents.sb3.envs import selection_seeds
+
+        seeds = selection_seeds(ecfg)
+        return [train, P.TrainingSource(f"{name} (sb3 selection)", env_id, _dims(env_id, ev),
+                                        ((min(seeds), max(seeds) + 1),), "selection")]
     wobs = [*cfg.get("eval_wob_kn", []), ev["wob_kn"]]
     select = P.TrainingSource(f"{name} (sb3 selection)", env_id, _dims(env_id, ev, {"wob_kn": wobs}),
                               ((seed, seed + int(cfg.get("eval_episodes", 1))),), "selection")
@@ -317,6 +333,16 @@ def test_the_train_split_has_no_context_leak_while_a_box_over_the_same_ranges_ha
         "initial_rpm": {"choice": [60, 80]}}}}
     lines = P.context_leaks(sb3_sources("leaky-choice", leaky, P.V0_ID))
     assert len(lines) == 2 and all("110 kN, 70 rpm" in s for s in lines), lines  # from 60 and from 80 rpm
+    # selection on the protocol's selection set: grid contexts, selection seeds; on a box it would leak
+    sel = sb3_sources("split-sac", {**split, "selection": "train-grid"}, P.V0_ID)[1]
+    assert sel.role == "selection" and sel.dims["wob_kn"] == g.wob_kn and P.context_leaks([sel]) == []
+    assert all(P.SELECTION_SEEDS.start <= lo < hi <= P.SELECTION_SEEDS.stop for lo, hi in sel.seed_spans)
+    assert len(P.context_leaks(sb3_sources("box-sac", {**box, "selection": "env-random"}, P.V0_ID))) == \
+        2 * len(P.V0_TEST_CONTEXTS)  # training and selection both cover them
+    cm_sel = cmaes_sources("split-cmaes", {"algo": "cmaes", "train_scenarios": "train", "selection": "train-grid"},
+                           P.V0_ID)
+    assert P.context_leaks(cm_sel) == [] and P.seed_leaks(cm_sel) == []
+    assert cm_sel[1].seed_spans == ((P.SELECTION_SEEDS.start, P.SELECTION_SEEDS.start + 16),)
     # CMA-ES on the grid's nodes with friction drawn: grid_env_kwargs adds the friction range on v0
     src = cmaes_sources("split-cmaes", {"algo": "cmaes", "train_scenarios": "train"}, P.V0_ID)[0]
     assert src.dims["initial_rpm"] == g.initial_rpm and src.dims["friction_a1"] == P.Interval(0.85, 1.15)

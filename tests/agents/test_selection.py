@@ -1,0 +1,62 @@
+"""Model selection on the protocol's selection seeds (issue 16): an SB3 run with ``selection: train-grid``
+evaluates on grid contexts drawn by ``randomize="train"`` from reset seeds in SELECTION_SEEDS, never a test
+seed, and its best.json J is what those episodes give the saved best model."""
+
+from __future__ import annotations
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import drill_env  # noqa: F401
+from agents import cli as train
+from agents.sb3.envs import eval_env_kwargs, selection_env_kwargs, selection_seeds
+from drill_env import protocol as P
+from drill_env.cli import CLIError
+from drill_env.rollout import episode_metrics, run_episode
+
+
+def test_selection_env_kwargs_and_seeds():
+    cfg = {"env_id": P.V0_ID, "env_kwargs": {"control_dt": 0.1, "randomize": "train"}, "selection": "train-grid",
+           "eval_episodes": 5, "eval_env_kwargs": {"randomize": None}}
+    ev = eval_env_kwargs(cfg)
+    assert ev["randomize"] == "train" and ev["control_dt"] == 0.1 and ev["t_end"] == 100.0
+    seeds = selection_seeds(cfg)
+    assert seeds == list(range(P.SELECTION_SEEDS.start, P.SELECTION_SEEDS.start + 5))
+    assert all(s in P.SELECTION_SEEDS and s not in P.TEST_SEEDS for s in seeds)
+    # env-random: the training env's randomize, or the registered one (the rig's) when none is given
+    rig = {"env_id": P.RIG_ID, "env_kwargs": {}, "selection": "env-random", "eval_env_kwargs": {"randomize": None}}
+    assert "randomize" not in eval_env_kwargs(rig)
+    box = {**rig, "env_kwargs": {"randomize": {"friction_scale": 0.1}}}
+    assert eval_env_kwargs(box)["randomize"] == {"friction_scale": 0.1}
+    assert selection_seeds({**cfg, "selection": None}) is None
+    with pytest.raises(CLIError, match=r"^selection = 'test' is not allowed; allowed: train-grid, env-random"):
+        selection_env_kwargs({**cfg, "selection": "test"})
+    with pytest.raises(ValueError, match="unknown selection"):
+        P.selection_cases("v0-test")
+
+
+def test_train_selects_on_selection_seeds(tmp_path, capsys):
+    run = tmp_path / "run"
+    rc = train.main(["--algo", "sac", "--env-kwargs", "randomize=train", "t_end=2", "--params",
+                     "selection:train-grid", "learning_starts:100", "--n-timesteps", "800", "--eval-freq", "400",
+                     "--eval-episodes", "3", "--n-eval-envs", "1", "--run-dir", str(run)])
+    assert rc == 0
+    out = capsys.readouterr().out
+    assert "selection train-grid replaces eval_wob_kn" in out
+    best = json.loads((run / "best.json").read_text())
+    with np.load(run / "evaluations.npz") as ev:
+        assert ev["ep_lengths"].shape == (2, 3)
+    from agents.loading import load_agent
+
+    agent = load_agent(run / "best_model.zip")
+    env = gym.make(P.V0_ID, **{**agent.env_kwargs, "randomize": "train", "t_end": 100.0})
+    js, wobs = [], set()
+    for s in P.SELECTION_SEEDS.seeds(3):
+        tr = run_episode(env, agent.policy, seed=s)
+        js.append(episode_metrics(tr)["J"])
+        wobs.add(float(env.unwrapped.scenario.wob_kn))
+    assert best["J"] == pytest.approx(float(np.mean(js)), rel=1e-12)
+    assert wobs <= set(P.TRAINING_GRID.wob_kn)
