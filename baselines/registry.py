@@ -4,7 +4,8 @@
 * ``dynwob`` -- the paper's dynamic WOB, section 4.3 gains (``kp``, ``ki``, ``kw`` override);
 * ``fig6`` -- the Figure 6 PI, K_p 200 N m s, K_i 100 N m at any WOB (``kp``, ``ki`` override);
 * ``pi-tuned`` -- PI tuned for the env's nominal scenario and law (``grid``, ``cache``, ``log``; see
-  :mod:`baselines.tuning`);
+  :mod:`baselines.tuning`; on an env with sensor noise or delay re-tuned through the env,
+  :mod:`baselines.env_tuning`);
 * ``dynwob-tuned`` -- dynamic WOB tuned likewise, K_p, K_i and K_w (``grid``, ``cache``, ``log``);
 * ``softspeed`` -- SoftSpeed impedance-tuned PI, :mod:`baselines.softspeed` (``impedance_factor``,
   ``frequency_factor``);
@@ -28,6 +29,7 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
+from .env_tuning import EnvTunedGains
 from .observer_lqr import ObserverLQRPolicy
 from .observer_lqr_tuning import tuned_observer_lqr
 from .policies import DynamicWOBPolicy, PIPolicy, paper_gains
@@ -138,7 +140,10 @@ def describe(name: str, policy) -> str:
     if isinstance(policy, DynamicWOBPolicy):
         s += f", K_w = {f(policy.kw_kns)} kN s/rad"
     tuning = getattr(policy, "tuning", None)
-    if tuning is not None:
+    if isinstance(tuning, EnvTunedGains):
+        s += (f" (tuned: {tuning.source} {tuning.seeds}, env J = {100 * tuning.J:.2f} %; kernel optimum "
+              f"{tuning.kernel['kp']:g} / {tuning.kernel['ki']:g}{', cached' if tuning.from_cache else ''})")
+    elif tuning is not None:
         s += (f" (tuned: {tuning.source}, kernel J = {100 * tuning.J:.2f} %"
               f"{', cached' if tuning.from_cache else ''})")
     return s

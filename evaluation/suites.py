@@ -9,10 +9,11 @@ baseline evaluated.
 * ``rig-test`` runs on ``DrillStringRig-v1`` by default (:data:`SUITE_ENV`): the rig that forbids what rigs
   forbid (the drive's anti-reverse), the protocol's cases otherwise unchanged; ``--env DrillStringRig-v0``
   runs them on the rig the shipped rig agents were trained on. A baseline's design on the randomized block is
-  that of the env's nominal scenario (the rig's default 120 kN / 100 rpm, its lags, sensor noise and delay
-  for ``observer-lqr-tuned``; the kernel tuners ``pi-tuned`` / ``dynwob-tuned`` see the lags, slew limits
-  and anti-reverse, not the sensor noise or delay), the drawn targets reaching every policy through the
-  observation; on the nominal rows it is that of the row's WOB.
+  that of the env's nominal scenario (the rig's default 120 kN / 100 rpm with its lags, slew limits,
+  anti-reverse, sensor noise and delay: ``observer-lqr-tuned`` and, after their kernel search,
+  ``pi-tuned`` / ``dynwob-tuned`` are tuned through the env, on the mean J over three fixed noise seeds,
+  :mod:`baselines.env_tuning`), the drawn targets reaching every policy through the observation; on the
+  nominal rows it is that of the row's WOB.
 * ``limit``: the first N cases of the suite (of the randomized block on ``rig-test``, the nominal rows all
   kept), labelled a subset in every output.
 """
