@@ -35,13 +35,13 @@ from typing import Any
 
 import numpy as np
 
-from .observer_lqr_tuning import NOISE_SEEDS
 from .policies import DynamicWOBPolicy, PIPolicy
 from .tuning import TunedGains, cache_dir, cache_key, published_candidates
 
 CACHE_VERSION = 1
-#: NOISE_SEEDS (:mod:`baselines.observer_lqr_tuning`'s): the reset seeds of the noise streams every candidate is
-#: scored on, 1000003-1000005 (the training range of drill_env.protocol: never a test or selection seed).
+#: Reset seeds of the noise streams every candidate is scored on (the training range of drill_env.protocol: never
+#: a test or selection seed; the first is observer-lqr-tuned's one tuning seed, TUNING_SEED).
+NOISE_SEEDS = (1_000_003, 1_000_004, 1_000_005)
 #: The coarse grid over the kernel search's range: (start, stop, n) of K_p, K_i, K_w.
 COARSE = {"kp": (0.0, 1000.0, 11), "ki": (0.0, 500.0, 11), "kw": (0.0, 4.0, 5)}
 #: Offsets of the lattice around the kernel's optimum, and of the refinement around the best.

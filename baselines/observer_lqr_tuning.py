@@ -9,8 +9,7 @@ compiled kernel (the observer is a Python policy), so every candidate runs one e
 with the env's own settings: the native vector env steps all candidates together, one batched ``predict``
 per tick, the policy holding one knob set per row. The rig's actuators, sensor noise and delay are therefore
 seen by the search (``dynwob-tuned``'s kernel search sees the actuators, not the sensors); randomization is
-off (the nominal scenario), and every candidate sees the same noise: with sensor noise its score is the mean
-J over the noise streams of reset seeds :data:`NOISE_SEEDS` (three; without noise the one :data:`TUNING_SEED`),
+off (the nominal scenario), and every candidate sees the same noise, that of reset seed :data:`TUNING_SEED`,
 which no evaluation uses. The score is J of eq. (5) in the env's rectangle rule (the mean of the reward's
 deviation term); the least J wins.
 
@@ -43,11 +42,8 @@ DEFAULT_GRID: dict[str, tuple[float, ...]] = {
     "observer_ratio": (0.03, 0.1, 0.3, 1.0),
     "kw": (0.0, 1.0, 2.0, 4.0),
 }
-#: Reset seed of every tuning episode without sensor noise: not one of the evaluation's seeds 0, 1, ...
+#: Reset seed of every tuning episode (its sensor noise on the rig): not one of the evaluation's seeds 0, 1, ...
 TUNING_SEED = 1_000_003
-#: With sensor noise (the rig), the score is the mean J over these seeds' noise streams (the tuned PI's,
-#: :data:`baselines.env_tuning.NOISE_SEEDS`; TUNING_SEED is the first).
-NOISE_SEEDS = (1_000_003, 1_000_004, 1_000_005)
 #: Settings of the env that are not part of the tuned scenario.
 _NOT_TUNED = ("randomize",)
 
@@ -89,30 +85,26 @@ def check_grid(grid: dict[str, Any]) -> dict[str, tuple[float, ...]]:
     return out
 
 
-def episode_j(env_kwargs: dict[str, Any], knobs: dict[str, np.ndarray], seed: int = TUNING_SEED,
-              seeds: tuple[int, ...] | None = None) -> np.ndarray:
+def episode_j(env_kwargs: dict[str, Any], knobs: dict[str, np.ndarray], seed: int = TUNING_SEED) -> np.ndarray:
     """J (fraction, the env's rectangle rule) of one episode per row of ``knobs`` (arrays of one length),
     all rows stepped together through ``DrillString-v0``'s native vector env with ``env_kwargs``, every row
-    reset with the same ``seed`` (the same sensor noise: common random numbers). With ``seeds``, the mean J
-    over one episode per seed (rows x seeds side by side)."""
+    reset with the same ``seed`` (the same sensor noise: common random numbers)."""
     import gymnasium as gym
 
     import drill_env  # noqa: F401  (registers the ids)
     from drill_env.rollout import run_episodes_vec
 
-    seeds = (int(seed),) if seeds is None else tuple(int(s) for s in seeds)
     n = len(next(iter(knobs.values())))
-    rows = {k: np.repeat(np.asarray(v), len(seeds)) for k, v in knobs.items()}
-    venv = gym.make_vec("DrillString-v0", num_envs=n * len(seeds), **env_kwargs)
+    venv = gym.make_vec("DrillString-v0", num_envs=n, **env_kwargs)
     try:
-        pol = ObserverLQRPolicy.for_env(venv, **rows)
-        trajs = run_episodes_vec(venv, pol, [s for _ in range(n) for s in seeds], step_keys=("reward_deviation",))
+        pol = ObserverLQRPolicy.for_env(venv, **knobs)
+        trajs = run_episodes_vec(venv, pol, [int(seed)] * n, step_keys=("reward_deviation",))
         ticks = venv.unwrapped.config.n_ticks
     finally:
         venv.close()
     # the deviations summed tick by tick, in order (np.cumsum is sequential)
     total = np.array([np.cumsum(-tr["reward_deviation"])[-1] for tr in trajs])
-    return (total / ticks).reshape(n, len(seeds)).mean(axis=1)
+    return total / ticks
 
 
 def _rows(points: list[dict[str, float]]) -> dict[str, np.ndarray]:
@@ -150,11 +142,8 @@ def tune_observer_lqr(env_kwargs: dict[str, Any], *, grid: dict[str, Any] | None
     kwargs.update(randomize=None, render_mode=None)
     kwargs.pop("render_mode")
     g = check_grid(grid or DEFAULT_GRID)
-    seeds = NOISE_SEEDS if float(kwargs.get("sensor_noise", 0.0)) > 0.0 else (TUNING_SEED,)
     settings = {"version": CACHE_VERSION, "env": kwargs, "grid": {k: list(v) for k, v in g.items()},
                 "refine": bool(refine), "kernel": source_fingerprint(), "design": _source_fingerprint()}
-    if len(seeds) > 1:
-        settings["seeds"] = list(seeds)
     settings = json.loads(json.dumps(settings))  # the form it has when read back
     key = cache_key(settings)
     folder = Path(cache_path) if cache_path is not None else cache_dir()
@@ -169,13 +158,13 @@ def tune_observer_lqr(env_kwargs: dict[str, Any], *, grid: dict[str, Any] | None
             pass  # an unreadable cache entry is recomputed and replaced
     t0 = time.perf_counter()
     pts = [dict(zip(g, v, strict=True)) for v in itertools.product(*g.values())]
-    J = episode_j(kwargs, _rows(pts), seeds=seeds)
+    J = episode_j(kwargs, _rows(pts))
     i = int(np.argmin(J))
     grid_j = float(J[i])
     if refine:
         near = _refinement(pts[i], g)
         if near:
-            Jn = episode_j(kwargs, _rows(near), seeds=seeds)
+            Jn = episode_j(kwargs, _rows(near))
             pts, J = pts + near, np.concatenate([J, Jn])
             i = int(np.argmin(J))
     res = TunedKnobs(knobs=pts[i], J=float(J[i]), grid_J=grid_j, n_points=len(pts),
