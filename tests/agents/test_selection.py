@@ -60,3 +60,18 @@ def test_train_selects_on_selection_seeds(tmp_path, capsys):
         wobs.add(float(env.unwrapped.scenario.wob_kn))
     assert best["J"] == pytest.approx(float(np.mean(js)), rel=1e-12)
     assert wobs <= set(P.TRAINING_GRID.wob_kn)
+
+
+@pytest.mark.parametrize("argv, line", [
+    (["--algo", "sac", "--env-kwargs", "randomize=trian"],
+     "randomize = 'trian' is not allowed; allowed: None, 'train'"),
+    (["--algo", "sac", "--params", "selection:v0-test"],
+     "selection = 'v0-test' is not allowed; allowed: train-grid, env-random"),
+    (["--algo", "cmaes", "--params", "train_scenarios=tran"],
+     "train_scenarios = 'tran' is not allowed; allowed: 'train'"),
+])
+def test_bad_train_split_input_is_one_error_line(tmp_path, capsys, argv, line):
+    assert train.main([*argv, "--run-dir", str(tmp_path / "r")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith("train.py: error: ") and line in err[0], err
+    assert not (tmp_path / "r").exists()
