@@ -1,15 +1,17 @@
 """An optimal-control reference J* per scenario (issue 18 item 1): ``python -m evaluation.optimal``.
 
-Given one known scenario (env id, WOB_ref, omega_ref, the reset seed, 100 s, the paper's on-bottom start) the
-search looks for the action sequence with the lowest J (eq. 5) whose ROP ratio is at least the best classical
-baseline's there. Every action goes through the env's own action map and actuators (``DrillString-v0``; the
-nominal ``DrillStringRig-v0``, whose slew limits and sensor delay make it another problem).
+Given one known scenario (env id, WOB_ref, omega_ref, the reset seed, 100 s, the paper's on-bottom start or the
+off-bottom one of :mod:`drill_env.startup`) the search looks for the action sequence with the lowest J (eq. 5)
+whose ROP ratio is at least the best classical baseline's there. Every action goes through the env's own action map
+and actuators (``DrillString-v0``; the nominal ``DrillStringRig-v0``, whose slew limits and sensor delay make it
+another problem).
 
 **Three stages**, all evaluated by the direct search's batched evaluator (:class:`agents.direct.evaluator.
 BatchEvaluator`: candidates as rows of one native vector env):
 
-1. *Starts*: the known policies of :data:`STARTS` (the tuned classical baselines and the shipped direct agent
-   of the env) on the scenario. The best classical one sets the ROP floor.
+1. *Starts*: the known policies of :data:`STARTS` (every classical baseline of the registry, the tuned ones
+   tuned on this scenario and start, and the shipped direct agent of the env) on the scenario. The best
+   classical one (the lowest J) sets the ROP floor.
 2. *Specialist*: CMA-ES (the ``cma`` package) on the direct agent's policy parameters, on this scenario alone,
    warm-started from the shipped agent (``agents/pretrained/cmaes_v0_rop`` / ``cmaes_rig``), fitness J +
    :data:`ROP_WEIGHT` x max(0, floor - ROP ratio) (the direct search's ``rop_shortfall`` rule).
@@ -27,34 +29,36 @@ an upper bound on the true optimum** (the best J found by a finite search, not a
 episode), :mod:`.search` (:func:`solve`), :mod:`.replay` (the candidate on a single env, the start-up split),
 :mod:`.cache` (:func:`run`), :mod:`.cli` (``main``).
 
-**Cache.** One JSON per problem in ``--out``, named by the env, WOB and a key over the env settings, the
-budget, the seed and a fingerprint of the code (this package, the direct search, the baselines' and kernel's
-sources and the start policies' files); a second run with the same key reads it. Problems are written one by
-one (atomically), so an interrupted run resumes at the first missing problem.
+**Cache.** One JSON per problem in ``--out`` (default :func:`default_cache_dir`, beside the tuned baselines'),
+named by the env, WOB and a key over the env settings, the budget, the seed and a fingerprint of the code (this
+package, the direct search, the baselines' and kernel's sources and the start policies' files); a second run with
+the same key reads it. Problems are written one by one (atomically), so an interrupted run resumes at the first
+missing problem.
 """
 
 from .actors import PolicyActor, SpecialistActor, StartsActor
-from .cache import CODE_FILES, cache_path, code_fingerprint, run
+from .cache import CODE_FILES, Cached, cache_path, code_fingerprint, default_cache_dir, lookup, missing_message, run
 from .cli import PROG, build_parser, main, main_args, table
 from .problem import (
-    KNOTS_S,
-    PAPER_WOBS,
-    REFINE_HORIZON_S,
-    REPO,
-    ROP_WEIGHT,
-    SIGMA_KNOTS,
-    SIGMA_SPECIALIST,
-    SPECIALIST_SHARE,
-    STARTS,
-    VERIFY,
-    Problem,
-    _is_agent,
+                    CLASSICAL,
+                    KNOTS_S,
+                    PAPER_WOBS,
+                    REFINE_HORIZON_S,
+                    REPO,
+                    ROP_WEIGHT,
+                    SIGMA_KNOTS,
+                    SIGMA_SPECIALIST,
+                    SPECIALIST_SHARE,
+                    STARTS,
+                    VERIFY,
+                    Problem,
+                    _is_agent,
 )
 from .replay import _Recorder, actor_of, startup_split
 from .search import Best, _cma, _refine, _search, _spec, load_policy_file, solve
 
-__all__ = ["Problem", "PolicyActor", "StartsActor", "SpecialistActor", "Best", "solve", "run", "cache_path",
-           "code_fingerprint", "actor_of", "startup_split", "table", "build_parser", "main", "main_args",
-           "load_policy_file", "CODE_FILES", "PROG", "KNOTS_S", "PAPER_WOBS", "REFINE_HORIZON_S", "REPO",
-           "ROP_WEIGHT", "SIGMA_KNOTS", "SIGMA_SPECIALIST", "SPECIALIST_SHARE", "STARTS", "VERIFY", "_Recorder",
-           "_cma", "_refine", "_search", "_spec", "_is_agent"]
+__all__ = ["Problem", "CLASSICAL", "Cached", "lookup", "default_cache_dir", "missing_message", "PolicyActor",
+           "StartsActor", "SpecialistActor", "Best", "solve", "run", "cache_path", "code_fingerprint", "actor_of",
+           "startup_split", "table", "build_parser", "main", "main_args", "load_policy_file", "CODE_FILES", "PROG",
+           "KNOTS_S", "PAPER_WOBS", "REFINE_HORIZON_S", "REPO", "ROP_WEIGHT", "SIGMA_KNOTS", "SIGMA_SPECIALIST",
+           "SPECIALIST_SHARE", "STARTS", "VERIFY", "_Recorder", "_cma", "_refine", "_search", "_spec", "_is_agent"]

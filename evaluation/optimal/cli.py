@@ -10,8 +10,9 @@ from typing import Any
 
 from drill_env import ENV_ID, RIG_ENV_ID
 from drill_env.cli import CLIError, OneLineErrorParser, guarded_main
+from drill_env.startup import STARTUPS
 
-from .cache import run
+from .cache import default_cache_dir, run
 from .problem import PAPER_WOBS, Problem
 
 PROG = "python -m evaluation.optimal"
@@ -26,23 +27,33 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--t-end", type=float, default=100.0, help="episode length, s")
     p.add_argument("--minutes", type=float, default=3.0,
                    help="wall-time budget of the search per problem (after the starts)")
-    p.add_argument("--seed", type=int, default=0, help="reset seed of the episode and CMA-ES seed")
+    p.add_argument("--startup", nargs="+", default=["on_bottom"], choices=list(STARTUPS),
+                   help="the episode's start (drill_env.startup): the paper's on-bottom start, or off bottom")
+    p.add_argument("--seed", type=int, default=0, help="reset seed of the episode (and CMA-ES seed by default)")
+    p.add_argument("--search-seed", type=int, default=None,
+                   help="CMA-ES seed (default: --seed): another search of the same episode")
     p.add_argument("--popsize", type=int, default=None, help="CMA-ES population (default: cma's)")
-    p.add_argument("--out", default="results/jstar", help="folder of the cached results")
+    p.add_argument("--out", default=None,
+                   help="folder of the cached results (default: <cache>/jstar beside the tuned baselines' cache, "
+                        "$DRILL_ENV_CACHE or ~/.cache/drill_env)")
     return p
 
 
 def table(results: list[dict[str, Any]]) -> str:
-    lines = ["| env | WOB kN | J* % | ROP | floor | best start | J start % | first 2 s pts | first 5 s pts | "
-             "stage | gens | wall s |", "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    """The Markdown table of results (J* and its split in %, the start-up's contributions in points of J)."""
+    lines = ["| env | start | WOB kN | J* % | ROP | floor | best classical | its J % | J* / it | stage | "
+             "J_start % | J_steady % | share | first 2 s pts | search seed | gens | wall s |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         p, s = r["problem"], r["split"]
-        bs = min(r["starts"], key=lambda k: r["starts"][k]["J"])
-        lines.append(f"| {p['env_id']} | {p['wob_kn']:g} | {100 * r['J_star']:.3f} | {r['rop_ratio']:.4f} | "
-                     f"{r['rop_floor']:.4f} | {bs} | {100 * r['starts'][bs]['J']:.3f} | "
-                     f"{100 * s['J_first_2s_points']:.3f} | {100 * s['J_first_5s_points']:.3f} | "
-                     f"{r['best']['stage']}:{r['best']['base']} | {r['generations']['specialist']}+"
-                     f"{r['generations']['refine']} | {r['wall_s']:.0f} |")
+        bc = r["best_classical"]
+        jc = r["starts"][bc]["J"] if bc else math.nan
+        lines.append(f"| {p['env_id']} | {p.get('startup', 'on_bottom')} | {p['wob_kn']:g} | {100 * r['J_star']:.3f} | "
+                     f"{r['rop_ratio']:.4f} | {r['rop_floor']:.4f} | {bc} | {100 * jc:.3f} | "
+                     f"{r['J_star'] / jc:.3f} | {r['best']['stage']}:{r['best']['base']} | "
+                     f"{100 * s['J_start']:.2f} | {100 * s['J_steady']:.3f} | {s['J_start_share']:.3f} | "
+                     f"{100 * s['J_first_2s_points']:.3f} | {r.get('search_seed', p['seed'])} | "
+                     f"{r['generations']['specialist']}+{r['generations']['refine']} | {r['wall_s']:.0f} |")
     return "\n".join(lines)
 
 
@@ -50,8 +61,9 @@ def main_args(args) -> int:
     for name, v, lo in (("--minutes", args.minutes, 0.0), ("--t-end", args.t_end, 0.0), ("--rpm", args.rpm, 0.0)):
         if not (math.isfinite(v) and v > lo):
             raise CLIError(f"{name} = {v:g} is out of range; allowed: > {lo:g}")
-    problems = [Problem(e, float(w), args.rpm, args.t_end, args.seed) for e in args.env for w in args.wob_kn]
-    out = Path(args.out)
+    problems = [Problem(e, float(w), args.rpm, args.t_end, args.seed, st)
+                for st in args.startup for e in args.env for w in args.wob_kn]
+    out = Path(args.out) if args.out else default_cache_dir()
     try:
         from tqdm import tqdm
 
@@ -61,14 +73,15 @@ def main_args(args) -> int:
     results = []
     for p in problems:
         if bar is not None:
-            bar.set_description_str(f"{p.env_id} {p.wob_kn:g} kN")
+            bar.set_description_str(p.tag)
             log = lambda msg, b=bar: b.set_postfix_str(msg)  # noqa: E731
         else:
             log = None
-        r = run(p, args.minutes, out, args.popsize, None, log)
+        r = run(p, args.minutes, out, args.popsize, None, log, args.search_seed)
         results.append(r)
-        msg = (f"{p.env_id} {p.wob_kn:g} kN: J* {100 * r['J_star']:.3f} % (ROP {r['rop_ratio']:.4f} >= "
-               f"{r['rop_floor']:.4f}){' (cached)' if r['from_cache'] else ''}")
+        msg = (f"{p.tag}: J* {100 * r['J_star']:.3f} % (ROP {r['rop_ratio']:.4f} >= {r['rop_floor']:.4f}; "
+               f"best classical {r['best_classical']}; "
+               f"{r['wall_s']:.0f} s){' (cached)' if r['from_cache'] else ''}")
         if bar is not None:
             bar.update(1)
             bar.write(msg)

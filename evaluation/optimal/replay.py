@@ -46,7 +46,8 @@ class _Recorder:
 
 def startup_split(result: dict[str, Any]) -> dict[str, float]:
     """J*'s candidate replayed on a single env (:func:`drill_env.rollout.run_episode`): J, the ROP ratio and
-    the contributions (percentage points of J) of the first 2 s and 5 s (:mod:`drill_env.metrics`)."""
+    the contributions (percentage points of J) of the first 2 s and 5 s, and J_start, J_steady and J_start_share
+(:func:`drill_env.metrics.j_split`)."""
     import gymnasium as gym
 
     import drill_env  # noqa: F401
@@ -83,6 +84,7 @@ def startup_split(result: dict[str, Any]) -> dict[str, float]:
     total = float(t[-1] - t[0])
     out = {"J_batched": float(r.J[0, 0]), "J_replay": float(metrics.deviation_index(t, wb, w_ref)),
            "rop_ratio_batched": float(r.rop[0, 0])}
+    out.update({k: float(v) for k, v in metrics.j_split(t, wb, w_ref).items()})
     for s in (2.0, 5.0):
         sel = t <= s + 1e-9
         out[f"J_first_{s:g}s_points"] = float(np.trapezoid(dev[sel], t[sel]) / total)

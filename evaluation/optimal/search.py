@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from typing import Any
 
 import numpy as np
@@ -54,10 +54,10 @@ def _cma(x0: np.ndarray, sigma: float, seed: int, popsize: int | None):
 
 def _search(ev: BatchEvaluator, actor, x0: np.ndarray, sigma: float, deadline: float, problem: Problem,
             floor: float, best: Best, stage: str, base: str, popsize: int | None, tick=None,
-            fixed: np.ndarray | None = None) -> tuple[Best, int, float]:
+            fixed: np.ndarray | None = None, cma_seed: int = 0) -> tuple[Best, int, float]:
     """CMA-ES from ``x0`` until ``deadline`` (time.monotonic; at least one generation); ``best`` updated with
     every feasible candidate (ROP ratio >= ``floor``). Returns (best, generations, the last generation's wall s)."""
-    es = _cma(x0, sigma, problem.seed, popsize)
+    es = _cma(x0, sigma, cma_seed, popsize)
     gens, wall = 0, 0.0
     while (gens == 0 or time.monotonic() < deadline) and not es.stop():
         xs = es.ask()
@@ -81,13 +81,13 @@ def _search(ev: BatchEvaluator, actor, x0: np.ndarray, sigma: float, deadline: f
 
 def _refine(ev: BatchEvaluator, actor, m: int, deadline: float, problem: Problem, floor: float, best: Best,
             base: str, popsize: int | None, pcfg: dict[str, Any], tick=None, fixed: np.ndarray | None = None,
-            full_wall: float | None = None):
+            full_wall: float | None = None, cma_seed: int = 0):
     """The open-loop refinement: CMA-ES on the knots with the fitness of the first :data:`REFINE_HORIZON_S`
     (the knots end at 5 s; J there + the ROP shortfall below the base's own ROP ratio over that window), then
     the :data:`VERIFY` best candidates on the full episode, where only J and the full ROP floor count.
     Returns (best, generations, candidates verified)."""
     short = min(REFINE_HORIZON_S, problem.t_end)
-    ps = Problem(problem.env_id, problem.wob_kn, problem.rpm, short, problem.seed)
+    ps = replace(problem, t_end=short)
     ev_s = BatchEvaluator(_spec(ps, pcfg, 0.0))
     archive: list[tuple[float, list[float]]] = []
     try:
@@ -97,7 +97,7 @@ def _refine(ev: BatchEvaluator, actor, m: int, deadline: float, problem: Problem
         ev_s.spec = _spec(ps, pcfg, floor_s)
         # time for the full-episode batch of VERIFY rows: one full generation's, else this window's scaled up
         reserve = (full_wall if full_wall else 3.0 * (time.monotonic() - t_full) * problem.t_end / short) + 5.0
-        es = _cma(np.zeros(2 * m), SIGMA_KNOTS, problem.seed, popsize)
+        es = _cma(np.zeros(2 * m), SIGMA_KNOTS, cma_seed, popsize)
         gens = 0
         while (gens == 0 or time.monotonic() < deadline - reserve) and not es.stop():
             xs = es.ask()
@@ -126,10 +126,12 @@ def _refine(ev: BatchEvaluator, actor, m: int, deadline: float, problem: Problem
 
 
 def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = None, popsize: int | None = None,
-          log=None) -> dict[str, Any]:
-    """J* of one problem with ``minutes`` of wall time for the search after the starts' evaluation (module
-    docstring); a JSON-ready dict."""
+          log=None, search_seed: int | None = None) -> dict[str, Any]:
+    """J* of one problem with ``minutes`` of wall time for the search after the starts' evaluation (package
+    docstring); a JSON-ready dict. ``search_seed``: CMA-ES's seed (default: the problem's reset seed), so a
+    second search of the same episode is another seed."""
     t0 = time.monotonic()
+    cma_seed = problem.seed if search_seed is None else int(search_seed)
     starts = STARTS[problem.env_id] if starts is None else starts
     agent = next((s for s in starts if _is_agent(s)), None)
     agent_policy: DirectPolicy | None = load_policy_file(REPO / agent) if agent else None
@@ -160,7 +162,7 @@ def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = Non
             share = SPECIALIST_SHARE * (deadline - time.monotonic())
             best, gens["specialist"], full_wall = _search(ev, SpecialistActor(agent_policy.config), agent_policy.params,
                                                SIGMA_SPECIALIST, time.monotonic() + share, problem, floor, best,
-                                               "specialist", agent, popsize, log)
+                                               "specialist", agent, popsize, log, cma_seed=cma_seed)
         if best.stage == "specialist":
             actor = SpecialistActor(agent_policy.config, np.asarray(best.params), KNOTS_S)
             fixed = np.asarray(best.params)
@@ -169,10 +171,10 @@ def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = Non
             fixed = None
         base = best.base if best.stage != "specialist" else "specialist"
         best, gens["refine"], gens["verified"] = _refine(ev, actor, m, deadline, problem, floor, best, base,
-                                                         popsize, pcfg, log, fixed, full_wall)
+                                                         popsize, pcfg, log, fixed, full_wall, cma_seed)
     finally:
         ev.close()
     return {"problem": asdict(problem), "J_star": best.J, "rop_ratio": best.rop, "rop_floor": floor,
             "best_classical": best_classical, "starts": start_rows, "best": asdict(best),
-            "knots_s": list(KNOTS_S), "generations": gens, "starts_wall_s": t_starts,
+            "knots_s": list(KNOTS_S), "search_seed": cma_seed, "generations": gens, "starts_wall_s": t_starts,
             "wall_s": time.monotonic() - t0}
