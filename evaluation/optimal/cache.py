@@ -16,8 +16,11 @@ from .problem import KNOTS_S, REFINE_HORIZON_S, REPO, ROP_WEIGHT, STARTS, VERIFY
 from .replay import startup_split
 from .search import solve
 
-#: The sources whose change invalidates the cache (beside the kernel's, :mod:`baselines` and this package).
+#: The sources whose change invalidates the cache (beside the kernel's, :mod:`baselines` and
+#: :data:`RESULT_MODULES`).
 CODE_FILES = ("agents/direct/evaluator.py", "agents/direct/features.py", "agents/direct/policy.py")
+#: The modules of this package that make the numbers (not the cache's bookkeeping or the command line).
+RESULT_MODULES = ("problem.py", "actors.py", "search.py", "replay.py")
 
 
 def default_cache_dir() -> Path:
@@ -35,7 +38,7 @@ def code_fingerprint() -> str:
     h = hashlib.sha256(source_fingerprint().encode())
     for rel in CODE_FILES:
         h.update((REPO / rel).read_bytes())
-    for f in sorted((REPO / "baselines").glob("*.py")) + sorted(Path(__file__).parent.glob("*.py")):
+    for f in sorted((REPO / "baselines").glob("*.py")) + [Path(__file__).with_name(n) for n in RESULT_MODULES]:
         h.update(f.read_bytes())
     return h.hexdigest()[:16]
 
@@ -123,5 +126,7 @@ def missing_message(problems: list[Problem], out: Path | str) -> str:
     extra = " --startup " + " ".join(starts) if starts != ["on_bottom"] else ""
     rpms = sorted({p.rpm for p in problems})
     extra += " --rpm " + " ".join(f"{r:g}" for r in rpms) if rpms != [100.0] else ""
+    t_ends = sorted({p.t_end for p in problems})
+    extra += " --t-end " + " ".join(f"{t:g}" for t in t_ends) if t_ends != [100.0] else ""
     return (f"J* cache {out} lacks {', '.join(p.tag for p in problems)}: run python -m evaluation.optimal --env "
             f"{' '.join(envs)} --wob-kn {' '.join(f'{w:g}' for w in wobs)}{extra} --out {out}")

@@ -49,6 +49,56 @@ def case_section(rows, kinds: dict[str, str]) -> dict[str, Any]:
                                             "rop_ratio": b["rop_ratio"]} for w, b in sorted(best.items())]}
 
 
+def add_jstar(section: dict[str, Any], env_id: str, wobs, rpm: float, t_end: float, cache_dir) -> None:
+    """J* of each WOB read from the J* cache (:func:`evaluation.optimal.lookup`; nothing is searched here) into a
+    case section: ``section["jstar"]`` one entry per WOB found, every row's ``J_star`` and ``J_star_ratio``
+    (its J / J*: the best classical baseline's row gives best classical / J*), and ``section["jstar_missing"]``,
+    one line naming the problems the cache lacks and the command that fills it (None when none is missing)."""
+    from drill_env.files import display_path
+    from evaluation.optimal import Problem, lookup, missing_message
+
+    found: dict[float, Any] = {}
+    missing = []
+    for w in wobs:
+        p = Problem(env_id, float(w), float(rpm), float(t_end))
+        c = lookup(cache_dir, p)
+        if c is None:
+            missing.append(p)
+        else:
+            found[float(w)] = c
+    section["jstar"] = [{"wob_kn": w, "J_star": c.J_star, "rop_ratio": c.rop_ratio, "best_classical": c.best_classical,
+                         "search_seeds": list(c.search_seeds), "minutes": c.minutes, "stale": c.stale,
+                         "path": display_path(c.path)} for w, c in sorted(found.items())]
+    section["jstar_missing"] = missing_message(missing, cache_dir) if missing else None
+    for r in section["rows"]:
+        c = found.get(float(r["wob_kn"]))
+        r["J_star"] = c.J_star if c else None
+        r["J_star_ratio"] = ratio(r["J"], c.J_star) if c else None
+
+
+def jstar_lines(title: str, sec: dict[str, Any]) -> list[str]:
+    """The headline's J* line of a case section: J* per WOB with the best agent's and the best classical
+    baseline's ratio to it; or the missing-cache line."""
+    out = []
+    if sec.get("jstar"):
+        parts = []
+        for e in sec["jstar"]:
+            at = [r for r in sec["rows"] if float(r["wob_kn"]) == e["wob_kn"] and r.get("J_star_ratio") is not None]
+            ags = [r for r in at if r["kind"] == "agent"]
+            bc = [r for r in at if r["policy"] == r.get("best_baseline")]
+            text = f"{e['wob_kn']:g} kN {100 * e['J_star']:.2f} %"
+            if bc:
+                text += f" (best classical x{bc[0]['J_star_ratio']:.2f}"
+                if ags:
+                    text += f", best agent x{min(r['J_star_ratio'] for r in ags):.2f}"
+                text += ")"
+            parts.append(text + (" [stale cache]" if e["stale"] else ""))
+        out.append(f"{title}, J* (an upper bound on the optimum, evaluation.optimal's cache): " + "; ".join(parts))
+    if sec.get("jstar_missing"):
+        out.append(f"{title}: {sec['jstar_missing']}")
+    return out
+
+
 def score_matrix(rows, policy: str, wobs) -> np.ndarray:
     """J of ``policy``'s episodes as a (episodes, WOBs) matrix (episode order = seed order)."""
     cols = []
@@ -164,6 +214,7 @@ def headline(board: dict[str, Any]) -> list[str]:
         if parts:
             lines.append(f"{title}: " + "; ".join(parts))
         lines += agent_counts(title, sec, tags[key])
+        lines += jstar_lines(title, sec)
     rnd = board["rig"]["randomized"]
     ents = rnd["policies"]
     ags = [e for e in ents if e["kind"] == "agent"]

@@ -81,6 +81,9 @@ def build_parser(prog: str = PROG) -> OneLineErrorParser:
     p.add_argument("--quick", action="store_true",
                    help=f"a smoke run: {QUICK_T_END:g} s episodes, {QUICK_RIG_EPISODES} randomized rig episodes")
     p.add_argument("--no-progress", action="store_true", help="no progress bar on stderr")
+    p.add_argument("--jstar-cache", metavar="DIR", default=None,
+                   help="the J* cache read for the J / J* columns (python -m evaluation.optimal's --out; default: "
+                        "its default, <cache>/jstar); nothing is searched, a missing problem is one line")
     p.add_argument("--device", default="cpu", choices=("cpu", "cuda", "auto"), help="torch device of the agents")
     return p
 
@@ -226,6 +229,11 @@ def run(args) -> int:
         "rig": {"nominal": B.case_section(rows_n, kinds),
                 "randomized": B.randomized_section(rows_r, [sp.name for sp in specs], kinds, list(WOBS), reps)},
     }
+    from evaluation.optimal import default_cache_dir
+
+    jdir = Path(args.jstar_cache) if args.jstar_cache else default_cache_dir()
+    B.add_jstar(board["v0"], ENV_ID, WOBS, RPM, s["t_end"], jdir)
+    B.add_jstar(board["rig"]["nominal"], RIG_ENV_ID, WOBS, RPM, s["t_end"], jdir)
     v0_best = {b["wob_kn"]: b["J"] for b in board["v0"]["best_baseline"]}
     board["seeds"] = B.seed_section(rows_c, seed_records, unusable, v0_best, list(WOBS), reps, display_path(seed_dir),
                                     seed_message)

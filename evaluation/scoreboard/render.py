@@ -19,6 +19,7 @@ from evaluation.run import COST_NAMES
 AGENT_COLUMNS = (
     ("J", "J (%)", "{:.2f}"),
     ("J_ratio", "J / best classical", "{:.2f}"),
+    ("J_star_ratio", "J / J*", "{:.2f}"),
     ("rop_ratio", "ROP ratio", "{:.3f}"),
     ("max_torque_knm", "peak torque (kN·m)", "{:.1f}"),
     ("min_table_rpm", "min table rpm", "{:.1f}"),
@@ -65,16 +66,28 @@ def _cell(cells: dict[str, str], name: str) -> str:
     return cells.get(name, f"`{name}`")
 
 
-def agent_table(board: dict[str, Any], agents_only: bool = False) -> str:
-    """The (a) table (DrillString-v0, each paper WOB) as Markdown: J, its ratio to the best classical baseline
-    at that WOB (in bold), ROP ratio and plausibility, one row per policy and WOB; warm-started agents and
-    agents trained on the rig are labelled. ``agents_only``: the agents and the best baseline of each WOB
-    (the README's table). ``board`` is what :func:`evaluation.scoreboard.build_board` returns or
-    ``scoreboard.json`` holds (:func:`evaluation.scoreboard.load_board`)."""
-    cells_of = _cells(board, "label_v0")
+def _section(board: dict[str, Any], section: str) -> tuple[dict[str, Any], str]:
+    """(the case section, its label key): ``"v0"`` or ``"rig"`` (the rig's nominal scenario)."""
+    if section == "v0":
+        return board["v0"], "label_v0"
+    if section == "rig":
+        return board["rig"]["nominal"], "label_rig"
+    raise ValueError(f"section = {section!r} is not allowed; allowed: v0, rig")
+
+
+def agent_table(board: dict[str, Any], agents_only: bool = False, section: str = "v0") -> str:
+    """The per-case table (``section``: ``"v0"``, the (a) table at each paper WOB, or ``"rig"``, the nominal
+    rig's) as Markdown: J, its ratio to the best classical baseline at that WOB (in bold) and to J* (the
+    optimal-control reference from the J* cache; "–" where the cache lacks the problem), ROP ratio, plausibility
+    and the J split, one row per policy and WOB; warm-started agents and agents trained on the other env are
+    labelled. ``agents_only``: the agents and the best baseline of each WOB (the README's table). ``board`` is
+    what :func:`evaluation.scoreboard.build_board` returns or ``scoreboard.json`` holds
+    (:func:`evaluation.scoreboard.load_board`)."""
+    sec, key = _section(board, section)
+    cells_of = _cells(board, key)
     head = ["policy", "WOB (kN)"] + [h for _, h, _ in AGENT_COLUMNS] + [WINS_HEAD]
     lines = ["| " + " | ".join(head) + " |", "|---|---:|" + "---:|" * len(AGENT_COLUMNS) + "---|"]
-    rows = sorted(board["v0"]["rows"], key=lambda r: float(r["wob_kn"]))  # stable: policy order within a WOB
+    rows = sorted(sec["rows"], key=lambda r: float(r["wob_kn"]))  # stable: policy order within a WOB
     for r in rows:
         best = r["policy"] == r["best_baseline"]
         if agents_only and r["kind"] != "agent" and not best:
@@ -90,6 +103,26 @@ def agent_table(board: dict[str, Any], agents_only: bool = False) -> str:
     return "\n".join(lines) + "\n"
 
 
+def jstar_note(sec: dict[str, Any]) -> str:
+    """One paragraph under a section's tables: what J* is and where it comes from, or what the cache lacks."""
+    parts = []
+    if sec.get("jstar"):
+        e = sec["jstar"]
+        seeds = sorted({s for x in e for s in x["search_seeds"]})
+        mins = sorted({x["minutes"] for x in e})
+        parts.append("J* is the optimal-control reference of `python -m evaluation.optimal` (the best J found by a "
+                     "finite search with an ROP ratio >= the best classical baseline's: an **upper bound** on the "
+                     f"optimum), read from its cache ({', '.join(f'{m:g}' for m in mins)} min per problem, search "
+                     f"seed(s) {', '.join(map(str, seeds))}); `J / J*` >= 1 unless a policy beats the search.")
+        stale = [f"{x['wob_kn']:g}" for x in e if x["stale"]]
+        if stale:
+            parts.append(f"The cached J* at {', '.join(stale)} kN was made by other code than this checkout's "
+                         "(stale).")
+    if sec.get("jstar_missing"):
+        parts.append(sec["jstar_missing"] + ".")
+    return " ".join(parts) + "\n" if parts else ""
+
+
 #: The column of the one rule for "wins" (:mod:`evaluation.wins`) against the best classical baseline.
 WINS_HEAD = "wins vs best classical (J lower, ROP >= its - 0.005)"
 
@@ -98,11 +131,16 @@ def _wins(w) -> str:
     return "–" if w is None else ("**yes**" if w else "no")
 
 
-def j_grid(rows: list[dict[str, Any]], labels: dict[str, str], wobs) -> str:
-    """policy x WOB table of J % (ratio to the best classical baseline)."""
+def j_grid(rows: list[dict[str, Any]], labels: dict[str, str], wobs, jstar: list[dict[str, Any]] | None = None) -> str:
+    """policy x WOB table of J % (ratio to the best classical baseline; with ``jstar``, the J* cache's entries of
+    the section, a first row of J* and each cell's ratio to it)."""
     by = {(r["policy"], float(r["wob_kn"])): r for r in rows}
     names = list(dict.fromkeys(r["policy"] for r in rows))
+    js = {float(e["wob_kn"]): e["J_star"] for e in jstar or []}
     lines = ["| policy | " + " | ".join(f"{w:g} kN" for w in wobs) + " |", "|---|" + "---:|" * len(wobs)]
+    if js:
+        lines.append("| J* (upper bound) | " + " | ".join(f"{100 * js[w]:.2f}" if w in js else "–" for w in wobs)
+                     + " |")
     for n in names:
         cells = []
         for w in wobs:
@@ -111,6 +149,8 @@ def j_grid(rows: list[dict[str, Any]], labels: dict[str, str], wobs) -> str:
                 cells.append("–")
                 continue
             c = f"{100 * r['J']:.2f}" + (f" (x{r['J_ratio']:.2f})" if r.get("J_ratio") is not None else "")
+            if js and r.get("J_star_ratio") is not None:
+                c += f" [x{r['J_star_ratio']:.2f} J*]"
             cells.append(f"**{c}**" if r["policy"] == r.get("best_baseline") else c)
         lines.append(f"| {_cell(labels, n)} | " + " | ".join(cells) + " |")
     return "\n".join(lines) + "\n"
@@ -254,18 +294,22 @@ def write_markdown(path: Path, board: dict[str, Any], out: Path, plots: list[str
         "WOB (below 1: the policy is better). Metrics: `drill_env.metrics` over the whole episode.",
         "", "## Headline", "", *[f"- {h}" for h in board["headline"]], "",
         "## (a) DrillString-v0, the paper's four WOBs", "",
-        "J in % (ratio to the best classical baseline at that WOB, in bold):", "",
-        j_grid(board["v0"]["rows"], _cells(board, "label_v0"), wobs),
-        "With ROP ratio and plausibility (peak table torque, lowest table and bit speed, peak slew rates):", "",
-        agent_table(board), "",
+        "J in % (ratio to the best classical baseline at that WOB, in bold; [ratio to J*]):", "",
+        j_grid(board["v0"]["rows"], _cells(board, "label_v0"), wobs, board["v0"].get("jstar")),
+        "With ROP ratio and plausibility (peak table torque, lowest table and bit speed, peak slew rates) and the "
+        "J split (J_start: the first 5 s, J_steady: t >= 20 s, the share of J from the first 5 s):", "",
+        agent_table(board), "", jstar_note(board["v0"]),
     ]
     if "J_v0.png" in plots:
         lines += [f"![J per WOB on DrillString-v0]({link('J_v0.png')})", ""]
     if "bit_rpm_v0.png" in plots:
         lines += [f"![bit rpm, best agent vs best baseline, v0]({link('bit_rpm_v0.png')})", ""]
     labels_rig = _cells(board, "label_rig")
+    nominal = board["rig"]["nominal"]
     lines += ["## (b) DrillStringRig-v0", "", "### Nominal scenario (inside the training box)", "",
-              j_grid(board["rig"]["nominal"]["rows"], labels_rig, wobs),
+              j_grid(nominal["rows"], labels_rig, wobs, nominal.get("jstar")),
+              "With ROP ratio, plausibility and the J split:", "", agent_table(board, section="rig"), "",
+              jstar_note(nominal),
               f"### {n} randomized episodes around each WOB", "",
               randomized_table(board["rig"]["randomized"], labels_rig, wobs),
               "ROP ratio and plausibility, means over the randomized episodes:", "",

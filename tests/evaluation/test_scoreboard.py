@@ -47,9 +47,23 @@ def quick_board(tmp_path_factory):
     (runs / "notes").mkdir()  # not <algo>_seed<k>: ignored
     out = tmp / "out"
     argv = ["--quick", "--baselines", "pi", "--agents", str(CMAES), "--seed-runs", str(runs), "--out", str(out),
-            "--no-progress", "--bootstrap-reps", "200"]
+            "--no-progress", "--bootstrap-reps", "200", "--jstar-cache", str(tmp / "jstar")]
     assert scoreboard.main(argv) == 0
     return out, json.loads((out / "scoreboard.json").read_text())
+
+
+def test_jstar_columns_say_what_the_cache_lacks(quick_board):
+    """An empty J* cache: the J / J* columns are "–", and the report and the headline name the missing problems
+    (10-s episodes: no J* problem) and the command that fills them, once per section."""
+    out, board = quick_board
+    md = (out / "scoreboard.md").read_text()
+    assert md.count("| J / J* |") == 2  # the v0 and the nominal rig tables
+    for sec, tag, env in ((board["v0"], "v0", "DrillString-v0"), (board["rig"]["nominal"], "rig", "DrillStringRig-v0")):
+        assert all(r["J_star_ratio"] is None for r in sec["rows"]) and sec["jstar"] == []
+        assert f"lacks {tag}_100kN_100rpm" in sec["jstar_missing"]
+        assert f"python -m evaluation.optimal --env {env} --wob-kn 100 120 140 160" in sec["jstar_missing"]
+        assert sec["jstar_missing"] in md
+        assert any(sec["jstar_missing"] in h for h in board["headline"])
 
 
 def test_end_to_end_outputs(quick_board):
