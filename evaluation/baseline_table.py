@@ -42,6 +42,9 @@ COLUMNS = (  # (metric, header, scale, format)
     ("min_table_rpm", "min table rpm", 1.0, "{:.0f}"),
     ("max_torque_rate_knm_s", "peak dT/dt kN m/s", 1.0, "{:.0f}"),
     ("max_wob_rate_kn_s", "peak dWOB/dt kN/s", 1.0, "{:.0f}"),
+    ("J_start", "J_start %", 100.0, "{:.2f}"),  # the J split (drill_env.metrics.j_split): first 5 s,
+    ("J_steady", "J_steady %", 100.0, "{:.2f}"),  # t >= 20 s,
+    ("J_start_share", "J_start share", 1.0, "{:.2f}"),  # the share of J from the first 5 s
 )
 
 

@@ -194,19 +194,31 @@ def _join_negative_ranges(argv: list[str]) -> list[str]:
     return out
 
 
+def _pct(v, w: int) -> str:
+    """A fraction as percent in ``w`` characters ("-" for None: a split undefined on a short horizon)."""
+    return f"{100 * v:>{w}.2f}" if v is not None else f"{'-':>{w}}"
+
+
+def _num(v, w: int) -> str:
+    return f"{v:>{w}.2f}" if v is not None else f"{'-':>{w}}"
+
+
 def format_table(summary: dict) -> str:
-    """The per-panel summary table (J in percent)."""
+    """The per-panel summary table (J in percent; the optimum's J split: J_start over the first 5 s, J_steady
+    over t >= 20 s, the share of J from the first 5 s; :func:`drill_env.metrics.j_split`)."""
     x, y = summary.get("axes") or ("kp", "ki")
     hx, hy = ("Kp*[Nms]", "Ki*[Nm]") if (x, y) == ("kp", "ki") else (f"{x}*", f"{y}*")
     wx, wy = max(9, len(hx)), max(8, len(hy))
     head = (f"{'WOB[kN]':>7} {'Kw[kNs/rad]':>11} {'mode':<8} {'law':<6} {hx:>{wx}} {hy:>{wy}} {'J*[%]':>7} "
+            f"{'Jstart[%]':>9} {'Jsteady[%]':>10} {'share':>5} "
             f"{'A(J<10%)':>8} {'A(J<20%)':>8} {'failed':>6} {'wall[s]':>7}  paper (Kp, Ki, J%)")
     lines = [head, "-" * len(head)]
     fx = ".1f" if x == "kp" else ".3g"
     for p in summary["panels"]:
         o = p["optimum"]
-        opt = (f"{o[x]:>{wx}{fx}} {o[y]:>{wy}{fx}} {100 * o['J']:>7.2f}" if o
-               else f"{'-':>{wx}} {'-':>{wy}} {'-':>7}")
+        opt = (f"{o[x]:>{wx}{fx}} {o[y]:>{wy}{fx}} {100 * o['J']:>7.2f} {_pct(o.get('J_start'), 9)} "
+               f"{_pct(o.get('J_steady'), 10)} {_num(o.get('J_start_share'), 5)}" if o
+               else f"{'-':>{wx}} {'-':>{wy}} {'-':>7} {'-':>9} {'-':>10} {'-':>5}")
         paper = p.get("paper")
         ref = f"  {paper['kp']:g}, {paper['ki']:g}, {100 * paper['J']:.1f}" if paper else "  -"
         if paper and paper.get("J_rel_diff") is not None:
