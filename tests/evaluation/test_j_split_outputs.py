@@ -55,4 +55,5 @@ def test_sweep_csv_summary_and_table_carry_the_split(tmp_path):
         _identity(float(row["J"]), float(row["J_start"]), float(row["J_start_share"]))
     o = json.loads((out / "summary.json").read_text())["panels"][0]["optimum"]
     _identity(o["J"], o["J_start"], o["J_start_share"])
-    assert "Jstart[%]" in r.stdout and f"{100 * o['J_start']:.2f}" in r.stdout and f"{o['J_start_share']:.2f}" in r.stdout
+    assert "Jstart[%]" in r.stdout and f"{100 * o['J_start']:.2f}" in r.stdout
+    assert f"{o['J_start_share']:.2f}" in r.stdout
