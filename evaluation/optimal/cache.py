@@ -84,6 +84,7 @@ class Cached:
 
     J_star: float
     rop_ratio: float
+    rop_floor: float  #: the best classical baseline's ROP ratio, the search's floor
     best_classical: str | None
     best_classical_J: float
     search_seeds: tuple[int, ...]  #: the seeds of every search of the problem in the cache
@@ -113,7 +114,8 @@ def lookup(out: Path | str, problem: Problem) -> Cached | None:
     pool = fresh or entries
     d, f, stale = min(pool, key=lambda e: e[0]["J_star"])
     bc = d.get("best_classical")
-    return Cached(float(d["J_star"]), float(d["rop_ratio"]), bc, float(d["starts"][bc]["J"]) if bc else math.nan,
+    return Cached(float(d["J_star"]), float(d["rop_ratio"]), float(d.get("rop_floor", math.nan)), bc,
+                  float(d["starts"][bc]["J"]) if bc else math.nan,
                   tuple(sorted({int(e[0]["settings"]["search_seed"]) for e in pool})), float(d["settings"]["minutes"]),
                   stale, f)
 

@@ -172,7 +172,7 @@ def randomized_table(rnd: dict[str, Any], labels: dict[str, str], wobs) -> str:
 
 def randomized_plausibility(rnd: dict[str, Any], labels: dict[str, str]) -> str:
     """Means over the randomized episodes of ROP ratio and plausibility, pooled over the WOBs."""
-    cols = [c for c in AGENT_COLUMNS if c[0] not in ("J", "J_ratio")]
+    cols = [c for c in AGENT_COLUMNS if c[0] not in ("J", "J_ratio", "J_star_ratio")]
     lines = ["| policy | " + " | ".join(h for _, h, _ in cols) + " |", "|---|" + "---:|" * len(cols)]
     for e in rnd["policies"]:
         vals = [_fmt(fmt, float(np.mean([p["metrics"].get(k, float("nan")) for p in e["per_wob"]])),
