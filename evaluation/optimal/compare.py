@@ -33,8 +33,12 @@ from .problem import CLASSICAL, PAPER_WOBS, REPO, Problem
 PROG = "python -m evaluation.optimal.compare"
 ENVS = (ENV_ID, RIG_ENV_ID)
 STARTS = ("on_bottom", "off_bottom")
-#: The rule of "wins" (:mod:`evaluation.wins`): an ROP ratio at least the rival's minus this.
+#: The rule of "wins" (:mod:`evaluation.wins`): an ROP ratio at least the rival's minus this; a policy below J*
+#: at an ROP ratio >= J*'s floor minus this is a failure of the search.
 ROP_TOL = 0.005
+#: J below J* by less than this (relative) is a tie: the batched search and evaluate.py's single env sum the same
+#: episode in another order.
+J_RTOL = 1e-6
 
 
 def agents() -> list[str]:
@@ -77,17 +81,20 @@ def case(rows: list[dict[str, Any]], env_id: str, startup: str, wob: float, cach
     js = c.J_star if c else math.nan
     classical = [r for r in at if _classical(r["policy"])]
     ags = [r for r in at if not _classical(r["policy"])]
-    bc = min(classical, key=lambda r: r["J"]) if classical else None
+    bc = min(classical, key=lambda r: (r["J"], CLASSICAL.index(r["policy"]))) if classical else None  # ties: J*'s
     ba = min(ags, key=lambda r: r["J"]) if ags else None
     by = {r["policy"]: r for r in at}
     floor = bc["rop_ratio"] if bc else math.nan
+    fair = [r for r in ags if bc and r["rop_ratio"] >= floor - ROP_TOL]
+    bf = min(fair, key=lambda r: r["J"]) if fair else None
     table = []
     for r in at:
         table.append({"policy": r["policy"], "classical": _classical(r["policy"]), "J": r["J"],
                       "rop_ratio": r["rop_ratio"], "J_start": r["J_start"], "J_steady": r["J_steady"],
                       "J_start_share": r["J_start_share"], "J_over_jstar": r["J"] / js if c else None,
-                      "below_jstar": bool(c) and r["J"] < js,
-                      "below_jstar_feasible": bool(c) and r["J"] < js and r["rop_ratio"] >= c.rop_floor,
+                      "below_jstar": bool(c) and r["J"] < js * (1 - J_RTOL),
+                      "below_jstar_feasible": bool(c) and r["J"] < js * (1 - J_RTOL)
+                      and r["rop_ratio"] >= c.rop_floor - ROP_TOL,
                       "parts_won": parts_won(r, bc) if bc and not _classical(r["policy"]) else None})
     return {"env_id": env_id, "startup": startup, "wob_kn": wob,
             "J_star": js if c else None, "jstar_rop_ratio": c.rop_ratio if c else None,
@@ -98,7 +105,8 @@ def case(rows: list[dict[str, Any]], env_id: str, startup: str, wob: float, cach
             "best_classical_rop": floor,
             "best_agent": ba["policy"] if ba else None, "best_agent_J": ba["J"] if ba else None,
             "best_agent_rop": ba["rop_ratio"] if ba else None,
-            "best_agent_wins": bool(ba and bc and ba["J"] < bc["J"] and ba["rop_ratio"] >= floor - ROP_TOL),
+            "best_fair_agent": bf["policy"] if bf else None, "best_fair_agent_J": bf["J"] if bf else None,
+            "best_fair_agent_wins": bool(bf and bf["J"] < bc["J"]),
             "observer_lqr_tuned_J": by["observer-lqr-tuned"]["J"] if "observer-lqr-tuned" in by else None,
             "dynwob_tuned_J": by["dynwob-tuned"]["J"] if "dynwob-tuned" in by else None,
             "policies": table}
@@ -117,18 +125,25 @@ def _env(env_id: str) -> str:
 
 
 def summary_table(cases: list[dict[str, Any]]) -> str:
-    lines = ["| env | start | WOB kN | J* % | best classical | J % | / J* | best agent | J % | ROP (classical's) "
-             "| / J* | observer-lqr-tuned % | dynwob-tuned % |",
-             "|---|---|---:|---:|---|---:|---:|---|---:|---|---:|---:|---:|"]
+    """Per problem: J*, the best classical baseline, the best agent (any ROP ratio) and the best agent at an ROP
+    ratio >= the best classical's - 0.005 (the wins rule), each with its ratio to J*."""
+    lines = ["| env | start | WOB kN | J* % | best classical | J % | / J* | best agent | J % | its ROP (classical's) "
+             "| / J* | best agent at ROP >= classical's - 0.005 | J % | / J* | observer-lqr-tuned % | dynwob-tuned % |",
+             "|---|---|---:|---:|---|---:|---:|---|---:|---|---:|---|---:|---:|---:|---:|"]
+
+    def ratio(v, js):
+        return v / js if v is not None and js else None
+
     for c in cases:
         js = c["J_star"]
+        fair = f"`{c['best_fair_agent']}`" if c["best_fair_agent"] else "none"
         lines.append(
             f"| {_env(c['env_id'])} | {c['startup'].replace('_', '-')} | {c['wob_kn']:g} | {_p(js, 3)} | "
-            f"`{c['best_classical']}` | {_p(c['best_classical_J'])} | "
-            f"{_x(c['best_classical_J'] / js if js else None)} | `{c['best_agent']}` | {_p(c['best_agent_J'])} | "
-            f"{c['best_agent_rop']:.3f} ({c['best_classical_rop']:.3f}) | "
-            f"{_x(c['best_agent_J'] / js if js else None)} | {_p(c['observer_lqr_tuned_J'])} | "
-            f"{_p(c['dynwob_tuned_J'])} |")
+            f"`{c['best_classical']}` | {_p(c['best_classical_J'])} | {_x(ratio(c['best_classical_J'], js))} | "
+            f"`{c['best_agent']}` | {_p(c['best_agent_J'])} | "
+            f"{c['best_agent_rop']:.3f} ({c['best_classical_rop']:.3f}) | {_x(ratio(c['best_agent_J'], js))} | "
+            f"{fair} | {_p(c['best_fair_agent_J'])} | "
+            f"{_x(ratio(c['best_fair_agent_J'], js))} | {_p(c['observer_lqr_tuned_J'])} | {_p(c['dynwob_tuned_J'])} |")
     return "\n".join(lines) + "\n"
 
 
@@ -137,8 +152,10 @@ def below_lines(cases: list[dict[str, Any]]) -> list[str]:
     for c in cases:
         for r in c["policies"]:
             if r["below_jstar"]:
-                what = ("**at an ROP ratio >= J*'s floor: the search is too weak here**" if r["below_jstar_feasible"]
-                        else f"at ROP {r['rop_ratio']:.3f} < J*'s floor {c['jstar_floor']:.3f} (not comparable)")
+                what = ("**at an ROP ratio >= J*'s floor - 0.005: the search is too weak here**"
+                        if r["below_jstar_feasible"] else
+                        f"at ROP {r['rop_ratio']:.3f} < J*'s floor {c['jstar_floor']:.3f} - 0.005 (a lower J bought "
+                        "with ROP: not comparable)")
                 out.append(f"- {_env(c['env_id'])} {c['startup']} {c['wob_kn']:g} kN: `{r['policy']}` "
                            f"{_p(r['J'], 3)} % < J* {_p(c['J_star'], 3)} %, {what}")
     return out or ["- none: no policy has a J below J* at any problem."]

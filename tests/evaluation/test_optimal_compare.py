@@ -35,7 +35,7 @@ def test_case_ratios_below_jstar_and_parts(tmp_path):
             _row("cmaes_v0", 0.015, 0.985, 0.25, 0.001)]  # below J* at ROP >= the floor: the search is weak
     c = C.case(rows, ENV_ID, "off_bottom", 120.0, tmp_path)
     assert c["J_star"] == 0.018 and c["best_classical"] == "observer-lqr-tuned" and c["best_agent"] == "cmaes_v0"
-    assert c["best_agent_wins"] is True
+    assert c["best_fair_agent"] == "cmaes_v0" and c["best_fair_agent_wins"] is True
     by = {r["policy"]: r for r in c["policies"]}
     assert by["observer-lqr-tuned"]["J_over_jstar"] == pytest.approx(0.020 / 0.018)
     assert by["sac"]["below_jstar"] and not by["sac"]["below_jstar_feasible"]
@@ -45,8 +45,8 @@ def test_case_ratios_below_jstar_and_parts(tmp_path):
     lines = C.below_lines([c])
     assert len(lines) == 2 and "too weak" in lines[1] and "not comparable" in lines[0]
     assert "start 1/1, steady 0/1" in C.parts_table([c])
-    assert "| v0 | off-bottom | 120 | 1.800 | `observer-lqr-tuned` | 2.00 | 1.11 | `cmaes_v0` | 1.50 |" in \
-        C.summary_table([c])
+    assert ("| v0 | off-bottom | 120 | 1.800 | `observer-lqr-tuned` | 2.00 | 1.11 | `cmaes_v0` | 1.50 | 0.985 (0.980) "
+            "| 0.83 | `cmaes_v0` |") in C.summary_table([c])
 
 
 def test_missing_jstar_is_said(tmp_path):
