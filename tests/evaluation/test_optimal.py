@@ -136,3 +136,13 @@ def test_startup_floor_top_torque_does_not_reach_the_bit_before_the_wave():
     full = F.window_points(ENV_ID, 120.0, (1.0, 1.0))
     assert abs(lo - hi) < 0.01
     assert lo < full
+
+
+def test_one_generation_search_is_pinned():
+    """One generation per stage (a budget of ~0) is deterministic: the J* that evaluation/optimal.py (one module)
+    gave before its split into a package, bit for bit -- a change of the search's results shows here."""
+    p = O.Problem("DrillStringRig-v0", 120.0, t_end=25.0)
+    r = O.solve(p, 1e-4, starts=("dynwob", "agents/pretrained/cmaes_rig"), popsize=4)
+    assert r["generations"] == {"specialist": 1, "refine": 1, "verified": 2}
+    assert r["best"]["stage"] == "refine" and r["best"]["base"] == "specialist"
+    assert r["J_star"] == 0.21588682742365514
