@@ -308,6 +308,14 @@ def _scratch(systems):
     return np.empty((9, systems.shape[1] - COL_STATE)), np.empty((0, N_OUT))
 
 
+#: The hook for a compiled loop outside drill_env that steps the packed arrays itself (e.g. a policy compiled
+#: into the same call, :mod:`agents.direct.compiled`): ``tick_range(lo, hi, *arrays, work, rec)`` is one
+#: control tick of systems lo .. hi - 1 with the scratch ``work, rec = tick_scratch(systems)`` -- the very
+#: tick :func:`tick_serial` runs, so such a loop gives the env's numbers bit for bit.
+tick_range = _tick_range
+tick_scratch = _scratch
+
+
 @jit
 def _first_bad_action(systems, flags):
     for b in range(systems.shape[0]):

@@ -151,12 +151,22 @@ class SystemBatch:
         """Info and observation of the given (just loaded) systems; reward terms 0."""
         envstep.observe_started(np.asarray(rows, dtype=np.int64), *self._args)
 
+    @property
+    def arrays(self) -> tuple[np.ndarray, ...]:
+        """The six packed arrays (systems, flags, string, settings, sensor_log, obs), in the order the compiled
+        tick takes them (:data:`drill_env._envstep.tick_range`)."""
+        return self._args
+
+    def n_chunks(self) -> int:
+        """Chunks of systems for numba's threads (:func:`drill_env._envstep.tick_parallel`)."""
+        from numba import get_num_threads
+
+        return min(self.n, 4 * get_num_threads())
+
     def tick(self) -> int:
         """Advance every active system one control tick; -1, or the index of a non-finite action."""
         if self.parallel:
-            from numba import get_num_threads
-
-            return envstep.tick_parallel(*self._args, min(self.n, 4 * get_num_threads()))
+            return envstep.tick_parallel(*self._args, self.n_chunks())
         return envstep.tick_serial(*self._args)
 
     def uses_eq6(self, b: int) -> bool:

@@ -155,6 +155,19 @@ class DrillStringVectorEnv(VectorEnv):
     def wob_ref(self) -> np.ndarray:
         return self._batch.episode[:, envstep.EP_WOB_REF].copy()
 
+    @property
+    def batch(self) -> SystemBatch:
+        """The packed arrays of the N systems, for a compiled loop that ticks them itself
+        (:data:`drill_env._envstep.tick_range`); call :meth:`stepped_externally` after such a loop."""
+        return self._batch
+
+    def stepped_externally(self) -> None:
+        """After a compiled loop has ticked :attr:`batch`: the sub-envs whose episode ended (terminated or
+        truncated flags) are marked ended, as :meth:`step` would leave them (NEXT_STEP resets them next step,
+        DISABLED refuses to step them)."""
+        b = self._batch
+        self._ended[:] = (b.terminated | b.truncated) if self.autoreset_mode != AutoresetMode.SAME_STEP else False
+
     def _load(self, rows, cfg: EnvConfig | None = None) -> dict[str, np.ndarray]:
         """Start a new episode in each of ``rows``; their reset-info columns (zero elsewhere)."""
         cfg = cfg or self.config

@@ -66,9 +66,10 @@ def j_index(sum_e, e0, e_last, n_ticks: int):
 class BatchEvaluator:
     """Candidates x scenarios in one native vector env (kept between calls of the same size)."""
 
-    def __init__(self, spec: EvalSpec):
+    def __init__(self, spec: EvalSpec, compiled: bool = True):
         self.spec = spec
         self.policy = PolicyConfig.from_dict(spec.policy)
+        self.compiled = bool(compiled)  #: the policy compiled into the env tick (False: numpy ``act`` per tick)
         self._env = None
         self._n = 0
 
@@ -99,7 +100,11 @@ class BatchEvaluator:
 
         ``actor`` (default: the direct policy of the spec) replaces the policy: ``actor.start(env, n)`` gives
         the per-row state after the resets, ``actor.act(k, rows, obs, state)`` the actions (n, 2) at tick k
-        (``rows``: each row's parameters) -- e.g. :mod:`evaluation.optimal`'s feed-forward on any policy."""
+        (``rows``: each row's parameters) -- e.g. :mod:`evaluation.optimal`'s feed-forward on any policy.
+
+        Without an actor and with ``compiled`` (the default) the ticks run as compiled calls of env and policy
+        together (:mod:`agents.direct.compiled`, 100 ticks a call), bitwise the per-tick loop of numpy ``act``
+        and ``env.step`` (``compiled=False``)."""
         t0 = time.perf_counter()
         params = np.atleast_2d(np.asarray(params, dtype=np.float64))
         c, s_n = params.shape[0], len(self.spec.scenarios)
@@ -120,20 +125,41 @@ class BatchEvaluator:
             ref_power[mask] = (u.wob_ref * w_ref)[mask]
         cfg = self.policy
         n_ticks = int(u.max_episode_steps)
-        hist = new_history(cfg, n) if actor is None else actor.start(env, n)
-        sum_e = np.zeros(n)
-        e_last = np.zeros(n)
-        live = np.ones(n, dtype=bool)
         pen = self.spec.penalties or {}
         w_tq, w_wob = float(pen.get("torque_rate", 0.0)), float(pen.get("wob_rate", 0.0))
-        rate = np.zeros((n, 2)) if (w_tq or w_wob) else None
+        with_rate = bool(w_tq or w_wob)
+        if actor is None and self.compiled:
+            sums = self._compiled_ticks(u, rows, n_ticks, with_rate, stop)
+        else:
+            hist = new_history(cfg, n) if actor is None else actor.start(env, n)
+            policy = (lambda k, obs: act(cfg, rows, obs, hist)) if actor is None else (
+                lambda k, obs: actor.act(k, rows, obs, hist))
+            sums = self._numpy_ticks(env, obs, policy, n_ticks, with_rate, stop)
+        sum_e, e_last, sum_power, rate, steps = sums
+        J = j_index(sum_e, e0, e_last, n_ticks).reshape(c, s_n)
+        penalty = np.zeros((c, s_n))
+        if with_rate:
+            penalty = ((w_tq * rate[:, 0] + w_wob * rate[:, 1]) / n_ticks).reshape(c, s_n)
+        rop = (sum_power / n_ticks / ref_power).reshape(c, s_n)
+        w_rop = float(pen.get("rop_shortfall", 0.0))
+        if w_rop:
+            penalty = penalty + w_rop * np.maximum(0.0, float(pen.get("rop_floor", 0.0)) - rop)
+        return EvalResult(J, penalty, steps, time.perf_counter() - t0, rop)
+
+    @staticmethod
+    def _numpy_ticks(env, obs, policy, n_ticks: int, with_rate: bool, stop):
+        """The tick loop in Python: ``policy(k, obs)`` (numpy) then ``env.step``; the per-row sums (sum of e,
+        last e, sum of WOB w_b, action-rate sums (n, 2) or None) and the env steps taken while live."""
+        n = obs.shape[0]
+        sum_e, e_last, sum_power = np.zeros(n), np.zeros(n), np.zeros(n)
+        live = np.ones(n, dtype=bool)
+        rate = np.zeros((n, 2)) if with_rate else None
         prev = None
-        sum_power = np.zeros(n)  # sum over ticks of WOB w_b
         steps = 0
         for k in range(n_ticks):
             if stop is not None and k % 100 == 0 and stop():
                 raise Interrupted
-            a = act(cfg, rows, obs, hist) if actor is None else actor.act(k, rows, obs, hist)
+            a = policy(k, obs)
             if rate is not None:
                 if prev is not None:
                     rate += np.where(live[:, None], np.abs(a.astype(np.float64) - prev), 0.0)
@@ -147,15 +173,26 @@ class BatchEvaluator:
             live &= ~(term | trunc)
             if not live.any():
                 break
-        J = j_index(sum_e, e0, e_last, n_ticks).reshape(c, s_n)
-        penalty = np.zeros((c, s_n))
-        if rate is not None:
-            penalty = ((w_tq * rate[:, 0] + w_wob * rate[:, 1]) / n_ticks).reshape(c, s_n)
-        rop = (sum_power / n_ticks / ref_power).reshape(c, s_n)
-        w_rop = float(pen.get("rop_shortfall", 0.0))
-        if w_rop:
-            penalty = penalty + w_rop * np.maximum(0.0, float(pen.get("rop_floor", 0.0)) - rop)
-        return EvalResult(J, penalty, steps, time.perf_counter() - t0, rop)
+        return sum_e, e_last, sum_power, rate, steps
+
+    def _compiled_ticks(self, venv, rows: np.ndarray, n_ticks: int, with_rate: bool, stop):
+        """:meth:`_numpy_ticks` of the spec's policy as compiled calls of env and policy (100 ticks a call)."""
+        from agents.direct import compiled as cp
+
+        loop = cp.CompiledPolicyLoop(self.policy, venv.batch, rows, new_history(self.policy, rows.shape[0]),
+                                     with_rate)
+        try:
+            for k0 in range(0, n_ticks, 100):
+                if stop is not None and stop():
+                    raise Interrupted
+                loop.run(k0, min(k0 + 100, n_ticks))
+                if not loop.live.any():
+                    break
+        finally:
+            venv.stepped_externally()
+        acc = loop.acc
+        rate = acc[:, [cp.A_RATE_TQ, cp.A_RATE_WOB]] if with_rate else None
+        return acc[:, cp.A_SUM_E], acc[:, cp.A_E_LAST], acc[:, cp.A_SUM_POWER], rate, int(loop.steps.sum())
 
 
 def episode_j(env, policy, seed: int | None = None, options: dict | None = None) -> float:

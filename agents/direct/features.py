@@ -43,7 +43,9 @@ layer starts at seeded random weights, its output layer at zero, so its warm sta
 **Batched forward.** :func:`act` maps parameters of shape (B, P) (or (P,), shared) and observations (B,
 n_obs) to actions (B, 2) in numpy, with no loop over rows; every row's result is bitwise independent of the
 batch it is in (elementwise operations and fixed-length reductions only), so the trainer's batched
-evaluation of a population equals each candidate's own episode in ``gymnasium.make`` bit for bit.
+evaluation of a population equals each candidate's own episode in ``gymnasium.make`` bit for bit. ``act`` is
+the reference of the compiled policy (:mod:`agents.direct.compiled`: the same numbers inside the env's
+compiled tick); tanh is the C library's (:func:`libm_tanh`) in both.
 
 **Policy file** (:meth:`DirectPolicy.save`): JSON with the format tag, the policy config (features,
 schedule, class, env interface) and the parameter vector (Python floats round-trip exactly); no pickle, no
@@ -385,8 +387,27 @@ def schedule(cfg: PolicyConfig, x: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
+def libm_tanh(z: np.ndarray) -> np.ndarray:
+    """tanh elementwise by the C library (``math.tanh``), not ``np.tanh``: numpy's SIMD tanh (SVML-derived, chosen
+    by the CPU) differs from the C library's in the last bit for about a third of float64 inputs, and the
+    compiled policy (:mod:`agents.direct.compiled`) gets the C library's from numba; with this one both agree
+    bit for bit on any CPU."""
+    z = np.asarray(z, dtype=np.float64)
+    return np.fromiter(map(math.tanh, z.ravel().tolist()), np.float64, z.size).reshape(z.shape)
+
+
 def act(cfg: PolicyConfig, params: np.ndarray, obs: np.ndarray, hist: History) -> np.ndarray:
     """Actions (B, 2) float32 of a batch: ``params`` (B, P) one row per observation, or (P,) shared."""
+    u = forward(cfg, params, obs, hist)
+    a = np.zeros((u.shape[0], 2), dtype=np.float32)
+    a[:, 0] = u[:, 0]
+    if u.shape[1] > 1:
+        a[:, 1] = u[:, 1]
+    return a
+
+
+def forward(cfg: PolicyConfig, params: np.ndarray, obs: np.ndarray, hist: History) -> np.ndarray:
+    """The squashed outputs (B, n_actions) float64 of :func:`act`, before the float32 actions."""
     phi, basis = features(cfg, obs, hist)
     b = phi.shape[0]
     p = np.asarray(params, dtype=np.float64)
@@ -410,14 +431,9 @@ def act(cfg: PolicyConfig, params: np.ndarray, obs: np.ndarray, hist: History) -
         w1 = p[:, j: j + h * d].reshape(p.shape[0], h, d)
         b1 = p[:, j + h * d: j + h * d + h]
         w2 = p[:, j + h * d + h: j + h * d + h + na * h].reshape(p.shape[0], na, h)
-        z = np.ascontiguousarray((w1 * xin[:, None, :]).sum(axis=-1) + b1)
-        u = u + (w2 * np.tanh(z)[:, None, :]).sum(axis=-1)
-    u = np.clip(u, -1.0, 1.0) if cfg.squash == "clip" else np.tanh(np.ascontiguousarray(u))
-    a = np.zeros((b, 2), dtype=np.float32)
-    a[:, 0] = u[:, 0]
-    if na > 1:
-        a[:, 1] = u[:, 1]
-    return a
+        z = (w1 * xin[:, None, :]).sum(axis=-1) + b1
+        u = u + (w2 * libm_tanh(z)[:, None, :]).sum(axis=-1)
+    return np.clip(u, -1.0, 1.0) if cfg.squash == "clip" else libm_tanh(u)
 
 
 # --------------------------------------------------------------------------------------------------
