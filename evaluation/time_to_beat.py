@@ -5,12 +5,16 @@
   env steps, training wall time (evaluations included, earlier sessions of a resumed run added) and J at
   each ``eval_wob_kn`` (100 rpm, the deterministic policy). Older runs without it fall back to the
   TensorBoard scalars ``eval/J_<W>kN``, timed from the creation stamp of the event file (one session only).
-* direct search (train.py --algo cmaes): ``progress.csv``, the generation's best candidate's J on each
-  training scenario (``J_best_<W>kN_100rpm``) and the evaluation wall time so far (``wall_s``).
+* direct search (train.py --algo cmaes): ``progress.csv``, the generation's best candidate's J and ROP ratio
+  on each training scenario (``J_best_<W>kN_100rpm``, ``rop_best_<W>kN_100rpm``) and the evaluation wall time
+  so far (``wall_s``).
 
-The baseline targets are computed, not typed: :func:`best_baseline_j` evaluates every classical baseline
-(paper, tuned, industrial) through :mod:`evaluation.plan` on the same scenarios and takes the lowest J per
-WOB.
+A record beats the targets by the equal-ROP rule of :mod:`evaluation.wins` when ROP ratios are given
+(:func:`first_beat`); SB3's records carry no per-WOB ROP ratio yet, so the rule cannot be applied to them.
+
+The baseline targets are computed, not typed: :func:`baseline_rows` evaluates every classical baseline
+(paper, tuned, industrial, model-based) through :mod:`evaluation.plan` on the same scenarios, :func:`best_of`
+takes the lowest J per WOB among all (:data:`CLASSICAL`) or the model-free ones (:data:`MODEL_FREE`).
 """
 
 from __future__ import annotations
@@ -23,24 +27,43 @@ from pathlib import Path
 from baselines.registry import BASELINES
 from drill_env.paper import TABLE3_WOBS_KN as PAPER_WOBS
 
-#: every classical baseline of the registry (paper, tuned, industrial)
+#: every classical baseline of the registry (paper, tuned, industrial, model-based)
 CLASSICAL = tuple(BASELINES)
+#: the model-based classical baselines (observer + LQR on the FE model); the others are model-free
+MODEL_BASED = ("observer-lqr", "observer-lqr-tuned")
+MODEL_FREE = tuple(n for n in CLASSICAL if n not in MODEL_BASED)
 
 
-def best_baseline_j(wobs=PAPER_WOBS, rpm: float = 100.0, t_end: float = 100.0,
-                    names=CLASSICAL, log=lambda *a, **k: None) -> dict[float, tuple[str, float]]:
-    """{WOB kN: (baseline name, J)} of the best classical baseline on DrillString-v0 (default law, seed 0)."""
+def baseline_rows(wobs=PAPER_WOBS, rpm: float = 100.0, t_end: float = 100.0, names=CLASSICAL,
+                  log=lambda *a, **k: None) -> dict[float, dict[str, tuple[float, float]]]:
+    """{WOB kN: {baseline name: (J, ROP ratio)}} of the classical baselines on DrillString-v0 (default law,
+    seed 0), through :mod:`evaluation.plan`."""
     from evaluation.plan import EvalPlan, resolve_policies
     from evaluation.run import evaluate
 
     specs = resolve_policies(list(names), "cpu")
     rows, _ = evaluate(specs, EvalPlan(wobs=list(wobs), rpms=[rpm], t_end=t_end), log=log)
-    best: dict[float, tuple[str, float]] = {}
+    out: dict[float, dict[str, tuple[float, float]]] = {}
     for r in rows:
-        w = float(r["wob_kn"])
-        if w not in best or r["J"] < best[w][1]:
-            best[w] = (r["policy"], float(r["J"]))
+        out.setdefault(float(r["wob_kn"]), {})[r["policy"]] = (float(r["J"]), float(r["rop_ratio"]))
+    return out
+
+
+def best_of(rows: dict[float, dict[str, tuple[float, float]]], names=CLASSICAL
+            ) -> dict[float, tuple[str, float, float]]:
+    """{WOB kN: (name, J, ROP ratio)} of the least-J baseline among ``names`` at each WOB (:func:`baseline_rows`)."""
+    best = {}
+    for w, per in rows.items():
+        cand = [(n, j, rop) for n, (j, rop) in per.items() if n in names and math.isfinite(j)]
+        if cand:
+            best[w] = min(cand, key=lambda x: x[1])
     return best
+
+
+def best_baseline_j(wobs=PAPER_WOBS, rpm: float = 100.0, t_end: float = 100.0,
+                    names=CLASSICAL, log=lambda *a, **k: None) -> dict[float, tuple[str, float]]:
+    """{WOB kN: (baseline name, J)} of the best classical baseline on DrillString-v0 (default law, seed 0)."""
+    return {w: (n, j) for w, (n, j, _) in best_of(baseline_rows(wobs, rpm, t_end, names, log), names).items()}
 
 
 @dataclass
@@ -56,6 +79,8 @@ class Progress:
     warm_started: bool = False
     #: the env kwargs of the records' episodes (horizon, law, initial state, ...): :func:`record_env_kwargs`
     env_kwargs: dict | None = None
+    #: ROP ratio per WOB at each point (None: the records have none, e.g. SB3's)
+    rop: dict[float, list[float]] | None = None
 
 
 def record_env_kwargs(meta: dict, algo: str) -> dict:
@@ -127,8 +152,11 @@ def _read_progress(run: Path, wobs, rpm: float, meta: dict) -> Progress:
         if rows and not all(k in rows[0] for k in key.values()):
             raise ValueError(f"{run}/progress.csv has no per-scenario J at {rpm:g} rpm (a run older than this "
                              "record)")
+        rkey = {w: f"rop_best_{w:g}kN_{rpm:g}rpm" for w in wobs}
+        has_rop = bool(rows) and all(rows[0].get(k) not in (None, "") for k in rkey.values())
         return Progress("cmaes", [float(r["wall_s"]) for r in rows], [int(float(r["env_steps"])) for r in rows],
-                        {w: [float(r[key[w]]) for r in rows] for w in wobs}, "progress.csv")
+                        {w: [float(r[key[w]]) for r in rows] for w in wobs}, "progress.csv",
+                        rop={w: [float(r[rkey[w]]) for r in rows] for w in wobs} if has_rop else None)
     algo = str(meta.get("algo", "sb3"))
     if (run / "eval_progress.csv").is_file():
         rows = _read_csv(run / "eval_progress.csv")
@@ -150,10 +178,21 @@ def _read_progress(run: Path, wobs, rpm: float, meta: dict) -> Progress:
                     {w: [series[w][i].value for i in range(n)] for w in wobs}, "tensorboard (one session)")
 
 
-def first_beat(p: Progress, targets: dict[float, float]) -> tuple[float, int, int] | None:
-    """(wall s, env steps, record index) of the first record with J < target at every WOB, or None."""
+def first_beat(p: Progress, targets: dict[float, float], rops: dict[float, float] | None = None
+               ) -> tuple[float, int, int] | None:
+    """(wall s, env steps, record index) of the first record with J < target at every WOB, or None. With the
+    targets' ROP ratios ``rops``, the equal-ROP rule of :func:`evaluation.wins.wins` (J lower *and* ROP ratio >=
+    the target's - 0.005) at every WOB; ValueError when the records have no ROP ratio."""
+    from evaluation.wins import wins
+
+    if rops is not None and p.rop is None:
+        raise ValueError("the records have no ROP ratio per WOB: the equal-ROP rule cannot be applied")
     for i in range(len(p.wall_s)):
-        if all(p.J[w][i] < targets[w] for w in targets):
+        if rops is None:
+            ok = all(p.J[w][i] < targets[w] for w in targets)
+        else:
+            ok = all(wins(p.J[w][i], p.rop[w][i], targets[w], rops[w]) for w in targets)
+        if ok:
             return p.wall_s[i], p.env_steps[i], i
     return None
 

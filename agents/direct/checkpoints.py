@@ -98,6 +98,12 @@ class TrainState:
     history: list[float] = field(default_factory=list)  #: best-so-far fitness after each generation
     wall_s: float = 0.0  #: training wall time over all invocations
     env_steps: int = 0
+    restart: int = 0  #: restarts done (:func:`restart_state`)
+    large_popsize: int = 0  #: the popsize of the last large-population run (0: the first run's)
+    evals_large: int = 0  #: candidate evaluations in the first and the large-population runs (BIPOP's budget)
+    evals_small: int = 0  #: candidate evaluations in the small-population runs
+    small_regime: bool = False  #: the current run is a BIPOP small-population one
+    restart_generation: int = 0  #: the generation count at the last restart (the plateau rule counts from it)
 
     def dumps(self) -> bytes:
         d = dict(self.__dict__)
@@ -152,20 +158,52 @@ def start_params(pcfg: PolicyConfig, init: str, seed: int) -> np.ndarray:
     return np.asarray(pol.params, dtype=np.float64).copy()
 
 
-def new_state(cfg: dict[str, Any], pcfg: PolicyConfig) -> TrainState:
+def _strategy(cfg: dict[str, Any], x0: np.ndarray, sigma0: float, popsize: int | None, seed: int):
     import cma
 
-    x0 = start_params(pcfg, cfg["init"], seed=cfg["seed"])
     # no log files, no console output, no termination by tolerances (the trainer's own criteria govern)
-    opts = {"randn": SeededRandn(int(cfg["seed"])), "seed": math.nan, "verbose": -9, "verb_log": 0, "verb_disp": 0,
+    opts = {"randn": SeededRandn(seed), "seed": math.nan, "verbose": -9, "verb_log": 0, "verb_disp": 0,
             "maxiter": math.inf,
             "tolx": 0, "tolfun": 0, "tolfunhist": 0, "tolstagnation": math.inf}
-    if cfg["popsize"] is not None:
-        opts["popsize"] = int(cfg["popsize"])
+    if popsize is not None:
+        opts["popsize"] = int(popsize)
     opts.update(cfg.get("cma_options") or {})
     try:
-        es = cma.CMAEvolutionStrategy(x0, float(cfg["sigma0"]), opts)
+        return cma.CMAEvolutionStrategy(x0, float(sigma0), opts)
     except Exception as exc:  # noqa: BLE001 -- cma checks its options with asserts, ValueError, TypeError...
         raise CLIError(f"cma_options = {cfg.get('cma_options')!r}: not accepted by cma ({type(exc).__name__}"
                        f"{': ' + str(exc).splitlines()[0] if str(exc).strip() else ''})") from None
-    return TrainState(es, 0, es.opts["randn"].state)
+
+
+def new_state(cfg: dict[str, Any], pcfg: PolicyConfig) -> TrainState:
+    x0 = start_params(pcfg, cfg["init"], seed=cfg["seed"])
+    es = _strategy(cfg, x0, float(cfg["sigma0"]), cfg["popsize"], int(cfg["seed"]))
+    return TrainState(es, 0, es.opts["randn"].state, large_popsize=int(es.popsize))
+
+
+def restart_state(st: TrainState, cfg: dict[str, Any], pcfg: PolicyConfig) -> str:
+    """Replace ``st.es`` by the next restart's strategy (IPOP / BIPOP); the best so far, the clock and the
+    counters carry over. IPOP: popsize x ``incpopsize``, sigma0, from generation 0's mean (``restart_from``
+    "start") or the best so far ("best"). BIPOP (Hansen 2009): a large-population (IPOP) restart while the
+    large runs have used no more candidate evaluations than the small ones, else a small one: popsize
+    floor(lam_def (lam_large / (2 lam_def))^(u^2)), sigma0 10^(-2u), u ~ U(0, 1) from the run's own
+    generator. Returns a one-line description."""
+    lam_def = int(cfg["popsize"]) if cfg["popsize"] is not None else 4 + int(3 * math.log(pcfg.n_params))
+    st.restart += 1
+    seed = int(cfg["seed"]) + 7919 * st.restart
+    u = float(np.random.default_rng(seed).random())
+    large = not cfg["bipop"] or st.evals_large <= st.evals_small
+    if large:
+        st.large_popsize = max(st.large_popsize, lam_def) * int(cfg["incpopsize"])
+        popsize, sigma = st.large_popsize, float(cfg["sigma0"])
+    else:
+        popsize = max(2, int(lam_def * (st.large_popsize / (2.0 * lam_def)) ** (u * u)))
+        sigma = float(cfg["sigma0"]) * 10.0 ** (-2.0 * u)
+    st.small_regime = not large
+    x0 = (np.asarray(st.best_params, dtype=np.float64) if cfg["restart_from"] == "best" and st.best_params is not None
+          else start_params(pcfg, cfg["init"], seed=cfg["seed"]))
+    st.es = _strategy(cfg, x0, sigma, popsize, seed)
+    st.rng_state = st.es.opts["randn"].state
+    where = "best so far" if cfg["restart_from"] == "best" else "start"
+    return (f"restart {st.restart}/{cfg['restarts']} ({'large' if large else 'small'} population): popsize "
+            f"{st.es.popsize}, sigma {sigma:.4g}, from the {where}")

@@ -44,6 +44,11 @@ DEFAULTS: dict[str, Any] = {
     "plateau_generations": 0,
     "plateau_tol": 1e-4,
     "cma_options": {},
+    # restarts (IPOP / BIPOP, Auger & Hansen 2005, Hansen 2009) when cma stops or the plateau rule fires
+    "restarts": 0,  # how many
+    "incpopsize": 2,  # IPOP: popsize x this at each large-population restart
+    "bipop": False,  # BIPOP: alternate large-population and small-population (smaller sigma) restarts
+    "restart_from": "start",  # "start": generation 0's mean (IPOP's own); "best": the best candidate so far
 }
 PENALTY_KEYS = ("torque_rate", "wob_rate", "rop_shortfall", "rop_floor")
 
@@ -92,6 +97,12 @@ def validate(cfg: dict[str, Any]) -> None:
     integer("checkpoint_every", 1)
     integer("keep_checkpoints", 1)
     integer("plateau_generations", 0)
+    integer("restarts", 0)
+    integer("incpopsize", 1)
+    if not isinstance(cfg["bipop"], bool):
+        raise CLIError(f"bipop must be true or false, got {cfg['bipop']!r}")
+    if cfg["restart_from"] not in ("start", "best"):
+        raise CLIError(f"restart_from = {cfg['restart_from']!r} is not allowed; allowed: start, best")
     if cfg["popsize"] is not None:
         integer("popsize", 2)
     for key in ("sigma0", "plateau_tol"):

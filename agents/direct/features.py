@@ -35,7 +35,9 @@ WOB_ref.
 **Initialisation** (:func:`initial_params`): ``zero`` (all zero: constant half torque; from scratch),
 ``pi`` (Theta reproduces the paper's Table 3 PI, eq. 3, with the same sample-and-hold correction as
 :class:`baselines.PIPolicy`: generation 0 of the search is the baseline -- a *warm start*), ``dynwob``
-(likewise the paper's PI with dynamic WOB, eq. 4, section 4.3). With ``schedule_wob="hat"`` on the paper
+(likewise the paper's PI with dynamic WOB, eq. 4, section 4.3); ``pi-tuned`` / ``dynwob-tuned`` the same
+structure with the tuned baselines' gains at each paper WOB (:func:`baselines.tuning.tune`, 100 rpm). With
+``schedule_wob="hat"`` on the paper
 WOBs the warm start is exactly the baseline at each paper WOB; with "linear" its gains are the
 least-squares line through the paper's gains (the per-WOB baseline only approximately). The MLP's first
 layer starts at seeded random weights, its output layer at zero, so its warm start is the linear one.
@@ -70,7 +72,7 @@ ACTIONS = ("torque", "wob")
 SQUASHES = ("clip", "tanh")
 SCHEDULE_WOB = ("none", "linear", "hat")
 SCHEDULE_RPM = ("none", "linear")
-INITS = ("zero", "pi", "dynwob")
+INITS = ("zero", "pi", "dynwob", "pi-tuned", "dynwob-tuned")
 #: Centre and half-width of the schedule variables s_W (kN) and s_w (rpm).
 WOB_CENTER_KN, WOB_HALF_KN = 130.0, 30.0
 RPM_CENTER, RPM_HALF = 100.0, 20.0
@@ -440,11 +442,20 @@ def forward(cfg: PolicyConfig, params: np.ndarray, obs: np.ndarray, hist: Histor
 # initialisation
 
 
-def _paper_gain_curves(init: str) -> tuple[list[float], list[float], list[float], list[float]]:
-    """(WOBs kN, K_p N m s, K_i N m, K_w kN s/rad) of the paper's baseline ``init`` ("pi" or "dynwob")."""
+def _paper_gain_curves(init: str, cfg: PolicyConfig | None = None
+                       ) -> tuple[list[float], list[float], list[float], list[float]]:
+    """(WOBs kN, K_p N m s, K_i N m, K_w kN s/rad) of the baseline ``init`` at the paper WOBs: the paper's ("pi",
+    "dynwob") or the tuned ones ("pi-tuned", "dynwob-tuned": :func:`baselines.tuning.tune` at each paper WOB,
+    100 rpm from 70 rpm, eq. (6), ideal actuation -- ``DrillString-v0``'s nominal cases; cached on disk)."""
+    wobs = [100.0, 120.0, 140.0, 160.0]
+    if init.endswith("-tuned"):
+        from baselines.tuning import tune
+
+        kw = {} if cfg is None else {"torque_max_knm": cfg.torque_max_knm, "wob_offset_frac": cfg.wob_offset_frac}
+        g = [tune(wob_kn=w, rpm=100.0, dynamic=init == "dynwob-tuned", **kw) for w in wobs]
+        return wobs, [x.kp for x in g], [x.ki for x in g], [x.kw if init == "dynwob-tuned" else 0.0 for x in g]
     from baselines import paper_gains
 
-    wobs = [100.0, 120.0, 140.0, 160.0]
     g = [paper_gains(w, init) for w in wobs]
     return wobs, [x["kp"] for x in g], [x["ki"] for x in g], [x["kw"] for x in g]
 
@@ -463,9 +474,10 @@ def initial_params(cfg: PolicyConfig, init: str = "pi", seed: int = 0) -> np.nda
         return p
     if cfg.squash != "clip" or not cfg.has_linear:
         raise ValueError(f"init = {init!r} needs squash 'clip' and a linear part (class linear, or mlp with skip)")
-    if init == "dynwob" and "wob" not in cfg.actions:
-        raise ValueError("init = 'dynwob' needs the wob action (policy.actions [torque, wob])")
-    wobs, kp, ki, kw = _paper_gain_curves(init)
+    dynamic = init.startswith("dynwob")
+    if dynamic and "wob" not in cfg.actions:
+        raise ValueError(f"init = {init!r} needs the wob action (policy.actions [torque, wob])")
+    wobs, kp, ki, kw = _paper_gain_curves(init, cfg)
     tmax = cfg.torque_max_knm * 1e3
     # per unit of gain, the feature coefficients: u0 = -1 + 2 K_p e_w / T_max + 2 K_i e_th / T_max
     curves = {
@@ -473,11 +485,11 @@ def initial_params(cfg: PolicyConfig, init: str = "pi", seed: int = 0) -> np.nda
         (0, "speed_error"): lambda w: 2.0 * np.interp(w, wobs, kp) * OMEGA_SCALE / tmax,
         (0, "angle_error"): lambda w: 2.0 * np.interp(w, wobs, ki) * ANGLE_SCALE / tmax,
     }
-    if init == "dynwob":
+    if dynamic:
         # eq. (4): WOB offset K_w (w_t - w_ref) = a1 frac WOB_ref, so a1 = -K_w (100 rpm) speed_error / (frac WOB_ref)
         frac = cfg.wob_offset_frac
         if frac == 0.0:
-            raise ValueError("init = 'dynwob' needs wob_offset_frac > 0")
+            raise ValueError(f"init = {init!r} needs wob_offset_frac > 0")
         curves[(1, "speed_error")] = lambda w: -np.interp(w, wobs, kw) * 1e3 * OMEGA_SCALE / (frac * w * 1e3)
     basis, nf = cfg.schedule_basis, len(cfg.features)
     base = cfg.base_features

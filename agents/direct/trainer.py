@@ -58,7 +58,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.direct.checkpoints import TrainState, _atomic_write, new_state, save_checkpoint
+from agents.direct.checkpoints import TrainState, _atomic_write, new_state, restart_state, save_checkpoint
 from agents.direct.config import (
     ALGO,
     MEAN_POLICY_FILE,
@@ -161,6 +161,10 @@ class Trainer:
                 row[f"J_mean_policy_{w:g}kN"] = float(res.J[pop, sel].mean())
         for i, (ww, rr) in enumerate(self.scenarios):  # per scenario: what the time to beat the baselines reads
             row[f"J_best_{_scenario_key(ww, rr)}"] = float(res.J[ib, i])
+            if res.rop is not None:
+                row[f"rop_best_{_scenario_key(ww, rr)}"] = float(res.rop[ib, i])
+        row["restart"] = self.state.restart
+        row["popsize"] = pop
         row["wall_s"] = self.state.wall_s
         row["gen_wall_s"] = wall
         row["env_steps"] = self.state.env_steps
@@ -251,6 +255,10 @@ class Trainer:
                     break
                 fit = res.fitness
                 st.es.tell(list(X), [float(f) for f in fit[:pop]])
+                if st.small_regime:
+                    st.evals_small += pop
+                else:
+                    st.evals_large += pop
                 st.rng_state = st.es.opts["randn"].state
                 improved = False
                 for i in range(batch.shape[0]):
@@ -289,12 +297,22 @@ class Trainer:
                     reason = "budget"
                     break
                 pg = int(cfg["plateau_generations"])
-                if pg and len(st.history) > pg and st.history[-pg - 1] - st.history[-1] < float(cfg["plateau_tol"]):
-                    reason = "plateau"
-                    break
+                since = st.generation - st.restart_generation
+                stop = ""
+                if pg and since > pg and st.history[-pg - 1] - st.history[-1] < float(cfg["plateau_tol"]):
+                    stop = "plateau"
                 cma_stop = {k: v for k, v in st.es.stop().items() if k not in ("maxiter",)}
                 if cma_stop:
-                    reason = f"cma stop {cma_stop}"
+                    stop = f"cma stop {cma_stop}"
+                if stop and st.restart < int(cfg["restarts"]):
+                    self.log(f"[cmaes] {stop} after generation {st.generation}: "
+                             f"{restart_state(st, cfg, self.pcfg)}")
+                    st.restart_generation = st.generation
+                    pop = st.es.popsize
+                    snapshot = st.dumps()  # the restarted state, so that a resume continues from it
+                    save_checkpoint(self.run_paths, snapshot, st.generation, int(cfg["keep_checkpoints"]))
+                elif stop:
+                    reason = stop
                     break
         finally:
             self.stop.uninstall()
