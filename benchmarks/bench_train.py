@@ -5,8 +5,10 @@ algorithm's runs first beat the best classical baseline at all four paper WOBs.
     python benchmarks/bench_train.py [--steps 8000] [--control-dt 0.1] [--repeats 2]
     python benchmarks/bench_train.py --time-to-beat runs/scoreboard/*_seed* [--bare-rows 216]
 
-**Time to beat** (:mod:`evaluation.time_to_beat`): the targets are the lowest J of the classical baselines (paper,
-tuned, industrial) at 100 / 120 / 140 / 160 kN, 100 rpm, computed here through ``evaluation.plan``; each run
+**Time to beat** (:mod:`evaluation.time_to_beat`): the targets are the lowest J of the classical baselines at 100
+/ 120 / 140 / 160 kN, 100 rpm -- of all of them (paper, tuned, industrial, model-based ``observer-lqr-tuned``)
+and of the model-free ones -- computed here through ``evaluation.plan``, with their ROP ratios for the
+equal-ROP rule of ``evaluation/wins.py`` (a lower J at an ROP ratio >= the rival's - 0.005); each run
 folder's own per-evaluation record (SB3: ``eval_progress.csv``, every ``eval_freq`` steps; cmaes:
 ``progress.csv``, every generation) gives the first point at which J is below the target at every WOB, its
 training wall time (evaluations included) and env steps. For direct-search runs it also prints generations per
@@ -131,43 +133,65 @@ def _grad_steps(model) -> int:
 
 
 def time_to_beat(runs: list[str], bare_rows: int) -> int:
-    from evaluation.time_to_beat import PAPER_WOBS, best_baseline_j, best_ratio, first_beat, read_progress, unlike
+    from evaluation.time_to_beat import (
+        CLASSICAL,
+        MODEL_FREE,
+        PAPER_WOBS,
+        baseline_rows,
+        best_of,
+        best_ratio,
+        first_beat,
+        read_progress,
+        unlike,
+    )
 
-    best = best_baseline_j()
-    targets = {w: best[w][1] for w in PAPER_WOBS}
-    print("best classical baseline (DrillString-v0, eq. 6, 100 rpm): "
-          + ", ".join(f"{w:g} kN {best[w][0]} {100 * best[w][1]:.2f} %" for w in PAPER_WOBS))
+    rows = baseline_rows()
+    rivals = {"best classical": best_of(rows, CLASSICAL), "best model-free": best_of(rows, MODEL_FREE)}
+    for label, best in rivals.items():
+        print(f"{label} baseline (DrillString-v0, eq. 6, 100 rpm; J, ROP ratio): "
+              + ", ".join(f"{w:g} kN {best[w][0]} {100 * best[w][1]:.2f} % {best[w][2]:.3f}" for w in PAPER_WOBS))
     from bench_cmaes import bare_rate  # the one bare make_vec timing (this script's folder is on sys.path)
 
     bare = bare_rate(bare_rows, t_end=20.0)
     print(f"bare make_vec({bare_rows}): {bare:,.0f} env-steps/s")
-    print("| run | algo | records | first beats all four at | env steps | wall s | best worst-ratio J/target |")
-    print("|---|---|---:|---|---:|---:|---:|")
+    print("A record beats a rival when at every paper WOB its J is lower and its ROP ratio >= the rival's - 0.005 "
+          "(evaluation/wins.py); 'J only' drops the ROP condition.")
+    cols = [f"{label}: {rule}" for label in rivals for rule in ("equal-ROP", "J only")]
+    print("| run | algo | records | " + " | ".join(f"first beats {c} (wall s, env steps)" for c in cols)
+          + " | best worst-ratio J/target (" + ", ".join(rivals) + ") |")
+    print("|---|---|---:|" + "---|" * len(cols) + "---:|")
     notes = []
     for run in runs:
         try:
             pr = read_progress(Path(run))
         except (ValueError, OSError, KeyError) as exc:
-            print(f"| {run} | - | - | unreadable: {exc} | | | |")
+            print(f"| {run} | - | - | unreadable: {exc} |")
             continue
-        reason = unlike(pr, t_end=100.0)  # like with like: the targets are J over 100 s (best_baseline_j)
+        reason = unlike(pr, t_end=100.0)  # like with like: the targets are J over 100 s (baseline_rows)
         if reason:
-            print(f"| {run} | {pr.algo} | {len(pr.wall_s)} | n/a: {reason} | | | |")
+            print(f"| {run} | {pr.algo} | {len(pr.wall_s)} | n/a: {reason} |")
             continue
         if pr.warm_started:
             notes.append(f"{run} is warm-started (its start is a baseline or an earlier policy): its time to beat does "
                          "not measure learning from scratch")
-        hit = first_beat(pr, targets)
-        where = "never" if hit is None else f"record {hit[2] + 1}"
-        wall = "-" if hit is None else f"{hit[0]:.0f}"
-        steps = "-" if hit is None else f"{hit[1]:,}"
-        print(f"| {run} | {pr.algo} | {len(pr.wall_s)} | {where} | {steps} | {wall} | "
-              f"{best_ratio(pr, targets):.3f} |")
+        cells, ratios = [], []
+        for best in rivals.values():
+            targets = {w: best[w][1] for w in PAPER_WOBS}
+            for rops in ({w: best[w][2] for w in PAPER_WOBS}, None):
+                if rops is not None and pr.rop is None:
+                    cells.append("n/a (no ROP records)")
+                    continue
+                hit = first_beat(pr, targets, rops)
+                cells.append(f"never within {pr.wall_s[-1]:.0f} s" if hit is None else
+                             f"record {hit[2] + 1}: {hit[0]:.0f} s, {hit[1]:,}")
+            ratios.append(f"{best_ratio(pr, targets):.3f}")
+        print(f"| {run} | {pr.algo} | {len(pr.wall_s)} | " + " | ".join(cells) + f" | {', '.join(ratios)} |")
         if pr.algo == "cmaes" and len(pr.wall_s) > 1:
             gens, wall_s, steps_n = len(pr.wall_s), pr.wall_s[-1], pr.env_steps[-1]
             rate = steps_n / max(wall_s, 1e-9)
             print(f"    {gens} generations in {wall_s:.0f} s: {60 * gens / wall_s:.1f} generations/min, "
-                  f"{rate:,.0f} env-steps/s during training = {rate / bare:.2f} x the bare make_vec rate")
+                  f"{rate:,.0f} env-steps/s during training = {rate / bare:.2f} x the bare make_vec rate "
+                  f"(records: {pr.source})")
         elif len(pr.wall_s) > 1:
             rate = pr.env_steps[-1] / max(pr.wall_s[-1], 1e-9)
             print(f"    {pr.env_steps[-1]:,} env steps in {pr.wall_s[-1]:.0f} s: {rate:,.0f} env-steps/s "

@@ -9,6 +9,9 @@
   on each training scenario (``J_best_<W>kN_100rpm``, ``rop_best_<W>kN_100rpm``) and the evaluation wall time
   so far (``wall_s``).
 
+With ``record_paper`` a direct search also records its generation's best candidate on the paper cases
+(``J_paper_<W>kN``, ``rop_paper_<W>kN``: the training env without its randomization), which is then what is read.
+
 A record beats the targets by the equal-ROP rule of :mod:`evaluation.wins` when ROP ratios are given
 (:func:`first_beat`); SB3's records carry no per-WOB ROP ratio yet, so the rule cannot be applied to them.
 
@@ -142,12 +145,20 @@ def read_progress(run: Path, wobs=PAPER_WOBS, rpm: float = 100.0) -> Progress:
     p = _read_progress(run, wobs, rpm, meta)
     p.env_id, p.warm_started = env_id, warm
     p.env_kwargs = record_env_kwargs(meta, p.algo)
+    if p.source.endswith("(paper record)"):  # scored on the training env without its randomization
+        p.env_kwargs.pop("randomize", None)
     return p
 
 
 def _read_progress(run: Path, wobs, rpm: float, meta: dict) -> Progress:
     if (run / "progress.csv").is_file():  # direct search
         rows = _read_csv(run / "progress.csv")
+        if rows and rpm == 100.0 and all(rows[0].get(f"J_paper_{w:g}kN") not in (None, "") for w in wobs):
+            # record_paper: the generation's best candidate on the paper cases, apart from the training scenarios
+            return Progress("cmaes", [float(r["wall_s"]) for r in rows], [int(float(r["env_steps"])) for r in rows],
+                            {w: [float(r[f"J_paper_{w:g}kN"]) for r in rows] for w in wobs},
+                            "progress.csv (paper record)",
+                            rop={w: [float(r[f"rop_paper_{w:g}kN"]) for r in rows] for w in wobs})
         key = {w: f"J_best_{w:g}kN_{rpm:g}rpm" for w in wobs}
         if rows and not all(k in rows[0] for k in key.values()):
             raise ValueError(f"{run}/progress.csv has no per-scenario J at {rpm:g} rpm (a run older than this "

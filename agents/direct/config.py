@@ -54,6 +54,10 @@ DEFAULTS: dict[str, Any] = {
     "selection": None,
     "selection_episodes": 16,
     "selection_every": 10,
+    # every generation, the generation's best candidate also on the paper cases (the four paper WOBs, 100 rpm,
+    # the env's nominal start and friction): progress.csv's J_paper_<W>kN / rop_paper_<W>kN, what the time to
+    # beat the baselines reads when the training scenarios are not the paper's (train_scenarios: train)
+    "record_paper": False,
 }
 PENALTY_KEYS = ("torque_rate", "wob_rate", "rop_shortfall", "rop_floor")
 
@@ -168,7 +172,7 @@ def validate(cfg: dict[str, Any]) -> None:
     for key in ("policy", "env_kwargs", "cma_options"):
         if not isinstance(cfg[key] or {}, dict):
             raise CLIError(f"{key} = {cfg[key]!r}: expected a mapping")
-    for key in ("eval_mean", "resample_seeds"):
+    for key in ("eval_mean", "resample_seeds", "record_paper"):
         if not isinstance(cfg[key], bool):
             raise CLIError(f"{key} must be true or false, got {cfg[key]!r}")
     scenarios_of(cfg)

@@ -134,6 +134,13 @@ class Trainer:
             sel_scen, self.sel_seeds = selection_scenarios(cfg)
             self.sel_evaluator = BatchEvaluator(EvalSpec(cfg["env_id"], dict(cfg["env_kwargs"]), sel_scen,
                                                          self.pcfg.to_dict(), dict(cfg["penalties"])))
+        self.paper_evaluator = None
+        if cfg.get("record_paper"):  # the paper cases, on the training env without its randomization
+            from drill_env.paper import TABLE3_WOBS_KN
+
+            kw = {k: v for k, v in cfg["env_kwargs"].items() if k != "randomize"}
+            self.paper_evaluator = BatchEvaluator(EvalSpec(cfg["env_id"], kw, tuple((w, 100.0) for w in TABLE3_WOBS_KN),
+                                                           self.pcfg.to_dict(), dict(cfg["penalties"])))
         self.backend = backend
         if backend == "ray":
             self.evaluator = RayEvaluator(self.spec, ray_address, ray_cpus)
@@ -152,7 +159,8 @@ class Trainer:
             self.writer = SummaryWriter(log_dir=str(self.run_paths.tb), purge_step=purge)
         return self.writer
 
-    def _log_generation(self, g: int, res: EvalResult, pop: int, sigma: float, wall: float) -> dict[str, Any]:
+    def _log_generation(self, g: int, res: EvalResult, pop: int, sigma: float, wall: float,
+                        paper: EvalResult | None = None) -> dict[str, Any]:
         fit = res.fitness
         ib = int(np.argmin(fit[:pop]))
         wobs = sorted({sc[0] for sc in self.scenarios})
@@ -178,6 +186,10 @@ class Trainer:
             row[f"J_best_{_scenario_key(*sc)}"] = float(res.J[ib, i])
             if res.rop is not None:
                 row[f"rop_best_{_scenario_key(*sc)}"] = float(res.rop[ib, i])
+        if paper is not None:
+            for i, sc in enumerate(self.paper_evaluator.spec.scenarios):
+                row[f"J_paper_{sc[0]:g}kN"] = float(paper.J[0, i])
+                row[f"rop_paper_{sc[0]:g}kN"] = float(paper.rop[0, i])
         row["restart"] = self.state.restart
         row["popsize"] = pop
         row["wall_s"] = self.state.wall_s
@@ -309,11 +321,19 @@ class Trainer:
                         st.best_J, st.best_generation = [float(j) for j in res.J[i]], st.generation + 1
                         st.best_what = "distribution mean" if i >= pop else "candidate"
                         improved = True
+                paper = None
+                if self.paper_evaluator is not None:  # part of the training's wall time, like an SB3 evaluation
+                    try:
+                        paper = self.paper_evaluator.evaluate(X[int(np.argmin(fit[:pop]))][None], [0] * 4,
+                                                              stop=self.stop)
+                    except (Interrupted, KeyboardInterrupt):
+                        reason = "interrupted"
+                        break
                 wall = time.perf_counter() - t0
                 st.wall_s += wall
                 st.env_steps += res.env_steps
                 st.history.append(st.best_fitness)
-                row = self._log_generation(st.generation + 1, res, pop, float(st.es.sigma), wall)
+                row = self._log_generation(st.generation + 1, res, pop, float(st.es.sigma), wall, paper)
                 st.generation += 1
                 if self.sel_evaluator is not None and (st.generation % int(cfg["selection_every"]) == 0
                                                        or st.generation >= total):
@@ -379,6 +399,8 @@ class Trainer:
             if self.writer is not None:
                 self.writer.close()
             self.evaluator.close()
+            if self.paper_evaluator is not None:
+                self.paper_evaluator.close()
         # every stop leaves the state at the last completed generation as a checkpoint
         ck = save_checkpoint(self.run_paths, snapshot, snap_gen, int(cfg["keep_checkpoints"]))
         self._save_best()

@@ -345,3 +345,52 @@ def test_bad_selection_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["train.py: error: selection = 'v0-test' is not allowed; allowed: train-grid, env-random (or null: "
                    "the best training fitness)"]
+
+
+def test_tuned_warm_start_is_the_tuned_baseline(monkeypatch):
+    """init dynwob-tuned: the hat schedule holds the tuned dynamic-WOB gains of each paper WOB (baselines.tuning.tune,
+    replaced here by fixed gains), so the initial policy acts as DynamicWOBPolicy with them."""
+    from types import SimpleNamespace
+
+    import baselines.tuning
+    from baselines import DynamicWOBPolicy
+
+    gains = {100.0: (687.5, 343.75, 4.0), 120.0: (612.5, 290.625, 4.0), 140.0: (568.75, 237.5, 3.0),
+             160.0: (556.25, 175.0, 2.0)}
+    monkeypatch.setattr(baselines.tuning, "tune", lambda wob_kn, rpm, dynamic, **kw: SimpleNamespace(
+        kp=gains[wob_kn][0], ki=gains[wob_kn][1], kw=gains[wob_kn][2] if dynamic else 0.0))
+    cfg = PolicyConfig(schedule_wob="hat")
+    policy = DirectPolicy(cfg, initial_params(cfg, "dynwob-tuned"))
+    for wob, (kp, ki, kw) in gains.items():
+        env = gym.make("DrillString-v0", wob_kn=wob, t_end=4.0)
+        ref = DynamicWOBPolicy.for_env(env, kp=kp, ki=ki, kw=kw)
+        obs, _ = env.reset(seed=0)
+        worst, start = 0.0, True
+        for _ in range(400):
+            a, _ = policy.predict(obs, episode_start=[start])
+            start = False
+            b, _ = ref.predict(obs)
+            worst = max(worst, float(np.abs(a - b).max()))
+            obs, *_ = env.step(b)
+        env.close()
+        assert worst < 1e-6, (wob, worst)
+
+
+def test_ipop_restart_doubles_the_population_and_resumes_identically(tmp_path):
+    """restarts: the plateau rule (here after every generation) restarts cma with popsize x incpopsize from the
+    best so far (restart_from: best); progress.csv records it, and a resume after a restart continues it."""
+    import csv
+
+    extra = (*TINY[2:], "restarts=2", "plateau_generations=1", "plateau_tol=10", "restart_from=best")
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert tiny_run(a, 5, *extra) == 0
+    with open(a / "progress.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["popsize"]) for r in rows] == [4, 4, 8, 8, 16]
+    assert [int(r["restart"]) for r in rows] == [0, 0, 1, 1, 2]
+    assert tiny_run(b, 3, *extra) == 0
+    assert train.main(["--resume", str(b), "--generations", "5"]) == 0
+    sa = TrainState.loads(latest_checkpoint(a / "checkpoints").read_bytes())
+    sb = TrainState.loads(latest_checkpoint(b / "checkpoints").read_bytes())
+    assert sa.restart == sb.restart == 2 and sa.es.popsize == sb.es.popsize == 16
+    assert np.array_equal(sa.es.mean, sb.es.mean) and np.array_equal(sa.best_params, sb.best_params)

@@ -7,7 +7,7 @@ import json
 import pytest
 
 from evaluation.time_to_beat import Progress, best_ratio, first_beat, read_progress
-from tests.agents.test_cmaes import tiny_run
+from tests.agents.test_cmaes import TINY, tiny_run
 
 TARGETS = {100.0: 0.05, 120.0: 0.06}
 
@@ -68,3 +68,25 @@ def test_timing_adds_up_over_resumed_sessions(tmp_path):
     assert read_timing(tmp_path) == {"algo": "cmaes", "seed": 3, "wall_s": 2.0, "env_steps": 7, "generations": 1}
     (tmp_path / "timing.json").write_text("not json")
     assert read_timing(tmp_path) is None
+
+
+def test_the_equal_rop_rule_needs_the_rop_too():
+    """With the targets' ROP ratios a record beats them only where its ROP ratio >= the target's - 0.005."""
+    p = Progress("x", [10.0, 20.0], [1, 2], {100.0: [0.04, 0.03], 120.0: [0.05, 0.05]}, "test",
+                 rop={100.0: [0.90, 0.96], 120.0: [0.97, 0.955]})
+    rops = {100.0: 0.96, 120.0: 0.96}
+    assert first_beat(p, TARGETS) == (10.0, 1, 0)  # J only
+    assert first_beat(p, TARGETS, rops) == (20.0, 2, 1)  # record 1 drills slower at 100 kN
+    assert first_beat(p, TARGETS, {100.0: 0.96, 120.0: 0.961}) is None  # 0.955 < 0.961 - 0.005
+    with pytest.raises(ValueError, match="no ROP ratio"):
+        first_beat(Progress("x", [1.0], [1], {100.0: [0.01], 120.0: [0.01]}, "test"), TARGETS, rops)
+
+
+def test_cmaes_paper_record_is_read(tmp_path):
+    """record_paper: the generation's best candidate on the paper cases, read in preference to the training
+    scenarios (here none at 100 kN), with its ROP ratios."""
+    run = tmp_path / "run"
+    assert tiny_run(run, 2, *TINY[2:], "record_paper=true") == 0
+    p = read_progress(run)
+    assert p.source == "progress.csv (paper record)" and sorted(p.J) == [100.0, 120.0, 140.0, 160.0]
+    assert p.rop is not None and all(0.0 < r[0] < 2.0 for r in p.rop.values()) and len(p.wall_s) == 2
