@@ -10,7 +10,8 @@
   so far (``wall_s``).
 
 With ``record_paper`` a direct search also records its generation's best candidate on the paper cases
-(``J_paper_<W>kN``, ``rop_paper_<W>kN``: the training env without its randomization), which is then what is read.
+(``J_paper_<W>kN``, ``rop_paper_<W>kN``: the training env without its randomization, on the env's 100-s horizon
+whatever the training horizon), which is then what is read.
 
 A record beats the targets by the equal-ROP rule of :mod:`evaluation.wins` when ROP ratios are given
 (:func:`first_beat`); SB3's records carry no per-WOB ROP ratio yet, so the rule cannot be applied to them.
@@ -145,8 +146,9 @@ def read_progress(run: Path, wobs=PAPER_WOBS, rpm: float = 100.0) -> Progress:
     p = _read_progress(run, wobs, rpm, meta)
     p.env_id, p.warm_started = env_id, warm
     p.env_kwargs = record_env_kwargs(meta, p.algo)
-    if p.source.endswith("(paper record)"):  # scored on the training env without its randomization
+    if p.source.endswith("(paper record)"):  # scored on the training env without its randomization, over 100 s
         p.env_kwargs.pop("randomize", None)
+        p.env_kwargs.pop("t_end", None)
     return p
 
 

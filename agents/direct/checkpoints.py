@@ -164,7 +164,17 @@ def start_params(pcfg: PolicyConfig, init: str, seed: int) -> np.ndarray:
     return np.asarray(pol.params, dtype=np.float64).copy()
 
 
-def _strategy(cfg: dict[str, Any], x0: np.ndarray, sigma0: float, popsize: int | None, seed: int):
+def sigma_stds(cfg: dict[str, Any], pcfg: PolicyConfig) -> np.ndarray | None:
+    """cma's ``CMA_stds`` of ``sigma_scale`` (None without it): per parameter the factor of the first key that
+    is part of its name, else 1."""
+    sc = cfg.get("sigma_scale") or {}
+    if not sc:
+        return None
+    return np.array([next((float(f) for k, f in sc.items() if k in name), 1.0) for name in pcfg.param_names()])
+
+
+def _strategy(cfg: dict[str, Any], x0: np.ndarray, sigma0: float, popsize: int | None, seed: int,
+              stds: np.ndarray | None = None):
     import cma
 
     # no log files, no console output, no termination by tolerances (the trainer's own criteria govern)
@@ -173,6 +183,8 @@ def _strategy(cfg: dict[str, Any], x0: np.ndarray, sigma0: float, popsize: int |
             "tolx": 0, "tolfun": 0, "tolfunhist": 0, "tolstagnation": math.inf}
     if popsize is not None:
         opts["popsize"] = int(popsize)
+    if stds is not None:
+        opts["CMA_stds"] = stds
     opts.update(cfg.get("cma_options") or {})
     try:
         return cma.CMAEvolutionStrategy(x0, float(sigma0), opts)
@@ -183,7 +195,7 @@ def _strategy(cfg: dict[str, Any], x0: np.ndarray, sigma0: float, popsize: int |
 
 def new_state(cfg: dict[str, Any], pcfg: PolicyConfig) -> TrainState:
     x0 = start_params(pcfg, cfg["init"], seed=cfg["seed"])
-    es = _strategy(cfg, x0, float(cfg["sigma0"]), cfg["popsize"], int(cfg["seed"]))
+    es = _strategy(cfg, x0, float(cfg["sigma0"]), cfg["popsize"], int(cfg["seed"]), sigma_stds(cfg, pcfg))
     return TrainState(es, 0, es.opts["randn"].state, large_popsize=int(es.popsize))
 
 
@@ -208,7 +220,7 @@ def restart_state(st: TrainState, cfg: dict[str, Any], pcfg: PolicyConfig) -> st
     st.small_regime = not large
     x0 = (np.asarray(st.best_params, dtype=np.float64) if cfg["restart_from"] == "best" and st.best_params is not None
           else start_params(pcfg, cfg["init"], seed=cfg["seed"]))
-    st.es = _strategy(cfg, x0, sigma, popsize, seed)
+    st.es = _strategy(cfg, x0, sigma, popsize, seed, sigma_stds(cfg, pcfg))
     st.rng_state = st.es.opts["randn"].state
     where = "best so far" if cfg["restart_from"] == "best" else "start"
     return (f"restart {st.restart}/{cfg['restarts']} ({'large' if large else 'small'} population): popsize "

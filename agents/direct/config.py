@@ -55,9 +55,12 @@ DEFAULTS: dict[str, Any] = {
     "selection_episodes": 16,
     "selection_every": 10,
     # every generation, the generation's best candidate also on the paper cases (the four paper WOBs, 100 rpm,
-    # the env's nominal start and friction): progress.csv's J_paper_<W>kN / rop_paper_<W>kN, what the time to
-    # beat the baselines reads when the training scenarios are not the paper's (train_scenarios: train)
+    # the env's nominal start and friction, the env's 100-s horizon whatever the training t_end):
+    # progress.csv's J_paper_<W>kN / rop_paper_<W>kN, what the time to beat the baselines reads
     "record_paper": False,
+    # per-parameter initial step sizes: sigma0 x the factor of the first key contained in the parameter's name
+    # (agents.direct.features.PolicyConfig.param_names, e.g. {startup: 5, bias: 5}); cma's CMA_stds
+    "sigma_scale": {},
 }
 PENALTY_KEYS = ("torque_rate", "wob_rate", "rop_shortfall", "rop_floor")
 
@@ -169,6 +172,10 @@ def validate(cfg: dict[str, Any]) -> None:
     for k, v in pen.items():
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
             raise CLIError(f"penalties.{k} = {v!r} is out of range; allowed: number >= 0")
+    sc = cfg["sigma_scale"] or {}
+    if not isinstance(sc, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                           and math.isfinite(v) and v > 0 for v in sc.values()):
+        raise CLIError(f"sigma_scale = {sc!r}: expected {{name part: factor > 0, ...}}")
     for key in ("policy", "env_kwargs", "cma_options"):
         if not isinstance(cfg[key] or {}, dict):
             raise CLIError(f"{key} = {cfg[key]!r}: expected a mapping")
@@ -191,7 +198,7 @@ def resolve_config(args) -> dict[str, Any]:
     cfg = copy.deepcopy(DEFAULTS)
     for src in (section, over):
         for k, v in src.items():
-            if k in ("policy", "penalties", "cma_options", "env_kwargs") and isinstance(v, dict):
+            if k in ("policy", "penalties", "cma_options", "env_kwargs", "sigma_scale") and isinstance(v, dict):
                 cfg[k] = {**(cfg[k] or {}), **v}
             else:
                 cfg[k] = v

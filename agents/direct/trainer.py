@@ -135,10 +135,10 @@ class Trainer:
             self.sel_evaluator = BatchEvaluator(EvalSpec(cfg["env_id"], dict(cfg["env_kwargs"]), sel_scen,
                                                          self.pcfg.to_dict(), dict(cfg["penalties"])))
         self.paper_evaluator = None
-        if cfg.get("record_paper"):  # the paper cases, on the training env without its randomization
+        if cfg.get("record_paper"):  # the paper cases: the training env without its randomization, 100 s
             from drill_env.paper import TABLE3_WOBS_KN
 
-            kw = {k: v for k, v in cfg["env_kwargs"].items() if k != "randomize"}
+            kw = {k: v for k, v in cfg["env_kwargs"].items() if k not in ("randomize", "t_end")}  # paper horizon
             self.paper_evaluator = BatchEvaluator(EvalSpec(cfg["env_id"], kw, tuple((w, 100.0) for w in TABLE3_WOBS_KN),
                                                            self.pcfg.to_dict(), dict(cfg["penalties"])))
         self.backend = backend

@@ -1,0 +1,46 @@
+# CMA-ES from a classical start (issue 20 item 3): python train.py --algo cmaes --hyperparams
+# agents/hyperparams/cmaes_from_classical.yml --max-minutes 10 --seed S. Keys: agents/direct/config.py (DEFAULTS).
+#
+# * init dynwob-tuned: generation 0 is the tuned dynamic-WOB baseline (baselines.tuning.tune at each paper WOB,
+#   100 rpm) exactly at each paper WOB -- a classical start, not an earlier search;
+# * the protocol's training split (train_scenarios: train = drill_env.protocol.TRAINING_GRID's 48 nodes, the
+#   friction factors drawn from each reset seed);
+# * a start-up-focused search: 30-s training episodes (the stuck start and the first stick-slip cycles, where
+#   most of J is; 3.3x the generations of 100-s ones), the initial step 5x larger on the feed-forward
+#   coefficients (bias, start-up exp(-t/tau): features of size 1 at the start, where the PI terms' are ~0.1)
+#   and 3x on the string-torque feedback; the records (record_paper) are still 100-s paper episodes;
+# * popsize 8 (half cma's default 17 for 100 parameters: twice the generations in a budget), IPOP restarts with
+#   the population doubled from the best so far when the best fitness stalls for 12 generations;
+# * the ROP rule as the shipped searches, fitness += 3 x max(0, floor - ROP ratio) per scenario, with the floor
+#   0.93 for the 30-s episodes (their start-up drills slower: near dynwob-tuned, the 30-s ROP ratios on the
+#   training grid were 0.81-0.94 where the 100-s paper ones were 0.94-0.99; at 0.975 the penalty was a third of
+#   the fitness);
+# * record_paper: each generation's best also on the paper cases, what benchmarks/bench_train.py --time-to-beat
+#   reads.
+DrillString-v0:
+  generations: 100000
+  popsize: 8
+  sigma0: 0.01
+  cma_options: {CMA_diagonal: true}
+  init: dynwob-tuned
+  restarts: 4
+  incpopsize: 2
+  restart_from: best
+  plateau_generations: 12
+  plateau_tol: 1.0e-4
+  policy:
+    class: linear
+    actions: [torque, wob]
+    string_torque: true
+    speed_lags_s: [0.5, 1.0, 1.5, 2.0]
+    startup_tau_s: [1.0, 3.0]
+    schedule_wob: hat
+    wob_knots_kn: [100, 120, 140, 160]
+    schedule_rpm: linear
+  train_scenarios: train
+  env_kwargs: {t_end: 30}
+  sigma_scale: {bias: 5, startup: 5, string_torque: 3}
+  penalties: {torque_rate: 0.0, wob_rate: 0.0, rop_shortfall: 3.0, rop_floor: 0.93}
+  record_paper: true
+  checkpoint_every: 1
+  keep_checkpoints: 2
