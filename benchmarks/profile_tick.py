@@ -11,7 +11,10 @@ actions:
 * ``kernel in tick layout``: only the action map and the kernel step, on the packed ``systems`` rows;
 * ``kernel, own arrays``: the kernel's :func:`drill_env.kernel.advance` (serial) on contiguous state
   arrays, one 10 ms step per call, the actions applied by numpy between calls;
-* ``observe``: only the info channels + observation (``_observe``), per system.
+* ``observe``: only the info channels + observation (``_observe``), per system;
+* ``tick + direct policy``: the linear direct policy (the shipped layout, 100 parameters) and the tick of every
+  row in one compiled call over all the ticks (:class:`agents.direct.compiled.CompiledPolicyLoop`, what the
+  CMA-ES evaluation runs), the policy's actions instead of the random ones.
 
 Medians over ``--repeats``; us of CPU per env-step.
 """
@@ -113,6 +116,16 @@ def main(argv=None) -> None:
         for _ in range(nt):
             _observe_only(*b._args)
 
+    from agents.direct.compiled import CompiledPolicyLoop
+    from agents.direct.features import PolicyConfig, initial_params, new_history
+
+    pcfg = PolicyConfig()  # the shipped direct policies' layout (100 parameters), at the dynwob warm start
+    rows = np.repeat(initial_params(pcfg, "dynwob")[None], n, axis=0)
+
+    def run_policy_tick():
+        loop = CompiledPolicyLoop(pcfg, b, rows, new_history(pcfg, n), with_rate=False)
+        loop.run(0, nt)
+
     sp = b.sp
     state0 = np.ascontiguousarray(b.state)
     phase0, t0, status0 = b.phase.copy(), b.t.copy(), b.status.copy()
@@ -133,14 +146,17 @@ def main(argv=None) -> None:
         return time.process_time() - c0
 
     # compile
-    for fn in (run_tick, run_kernel_layout, run_observe):
+    for fn in (run_tick, run_kernel_layout, run_observe, run_policy_tick):
         restore()
         fn()
     run_kernel_own()
-    res = {"tick": [], "kernel (tick layout)": [], "observe": [], "kernel (own arrays, numpy actions)": []}
+    res = {"tick": [], "tick + direct policy, one compiled call": [], "kernel (tick layout)": [], "observe": [],
+           "kernel (own arrays, numpy actions)": []}
     for _ in range(args.repeats):
         restore()
         res["tick"].append(_time(run_tick, nt, n))
+        restore()
+        res["tick + direct policy, one compiled call"].append(_time(run_policy_tick, nt, n))
         restore()
         res["kernel (tick layout)"].append(_time(run_kernel_layout, nt, n))
         restore()

@@ -394,3 +394,22 @@ def test_ipop_restart_doubles_the_population_and_resumes_identically(tmp_path):
     sb = TrainState.loads(latest_checkpoint(b / "checkpoints").read_bytes())
     assert sa.restart == sb.restart == 2 and sa.es.popsize == sb.es.popsize == 16
     assert np.array_equal(sa.es.mean, sb.es.mean) and np.array_equal(sa.best_params, sb.best_params)
+
+
+def test_sigma_scale_gives_per_parameter_steps():
+    """sigma_scale: each parameter's initial step is sigma0 x the factor of the first key in its name (cma's
+    CMA_stds); the strategy samples with those spreads."""
+    from agents.direct.checkpoints import new_state, sigma_stds
+
+    cfg = PolicyConfig()
+    run_cfg = {"init": "zero", "seed": 0, "sigma0": 0.01, "popsize": 6, "cma_options": {"CMA_diagonal": True},
+               "sigma_scale": {"startup": 5.0, "bias": 3.0}}
+    stds = sigma_stds(run_cfg, cfg)
+    names = cfg.param_names()
+    assert all(stds[i] == (5.0 if "startup" in n else 3.0 if "bias" in n else 1.0) for i, n in enumerate(names))
+    assert sigma_stds({**run_cfg, "sigma_scale": {}}, cfg) is None
+    es = new_state(run_cfg, cfg).es
+    x = np.asarray(es.ask(number=2000))
+    spread = x.std(axis=0)
+    i_start, i_plain = names.index("torque:startup_1s*hat_100kN"), names.index("torque:speed_error*hat_100kN")
+    assert spread[i_start] / spread[i_plain] == pytest.approx(5.0, rel=0.15)
