@@ -110,6 +110,7 @@ class TrainState:
     evals_small: int = 0  #: candidate evaluations in the small-population runs
     small_regime: bool = False  #: the current run is a BIPOP small-population one
     restart_generation: int = 0  #: the generation count at the last restart (the plateau rule counts from it)
+    fitness_ref: list | None = None  #: fitness "relative": the start's J + penalties per training scenario
 
     def dumps(self) -> bytes:
         d = dict(self.__dict__)

@@ -61,6 +61,10 @@ DEFAULTS: dict[str, Any] = {
     # per-parameter initial step sizes: sigma0 x the factor of the first key contained in the parameter's name
     # (agents.direct.features.PolicyConfig.param_names, e.g. {startup: 5, bias: 5}); cma's CMA_stds
     "sigma_scale": {},
+    # the fitness over the training scenarios: "mean" of J + penalties, or "relative": the mean of each scenario's
+    # J + penalties over the start's (generation 0's mean, scored once), so that every scenario counts by how much
+    # it improves -- as "beats the baseline at every WOB" does -- not by its size
+    "fitness": "mean",
 }
 PENALTY_KEYS = ("torque_rate", "wob_rate", "rop_shortfall", "rop_floor")
 
@@ -152,6 +156,8 @@ def validate(cfg: dict[str, Any]) -> None:
     integer("incpopsize", 1)
     if not isinstance(cfg["bipop"], bool):
         raise CLIError(f"bipop must be true or false, got {cfg['bipop']!r}")
+    if cfg["fitness"] not in ("mean", "relative"):
+        raise CLIError(f"fitness = {cfg['fitness']!r} is not allowed; allowed: mean, relative")
     if cfg["restart_from"] not in ("start", "best"):
         raise CLIError(f"restart_from = {cfg['restart_from']!r} is not allowed; allowed: start, best")
     integer("selection_episodes", 1)

@@ -159,9 +159,32 @@ class Trainer:
             self.writer = SummaryWriter(log_dir=str(self.run_paths.tb), purge_step=purge)
         return self.writer
 
+    def _fitness(self, res: EvalResult) -> np.ndarray:
+        """The fitness of each candidate: ``res.fitness``, or with ``fitness: relative`` the mean over the
+        scenarios of (J + penalty) / the start's (:attr:`TrainState.fitness_ref`)."""
+        if self.cfg.get("fitness", "mean") == "relative":
+            return ((res.J + res.penalty) / np.asarray(self.state.fitness_ref)[None, :]).mean(axis=1)
+        return res.fitness
+
+    def _fitness_reference(self) -> None:
+        """fitness "relative": score the start (generation 0's mean) once on the training scenarios."""
+        st = self.state
+        if self.cfg.get("fitness", "mean") != "relative" or st.fitness_ref is not None:
+            return
+        from agents.direct.checkpoints import start_params
+
+        x0 = start_params(self.pcfg, self.cfg["init"], seed=self.cfg["seed"])
+        t0 = time.perf_counter()
+        res = self.evaluator.evaluate(x0[None], seeds_for(self.cfg, 0, len(self.scenarios)), stop=self.stop)
+        st.wall_s += time.perf_counter() - t0
+        st.env_steps += res.env_steps
+        st.fitness_ref = [max(float(v), 1e-3) for v in (res.J + res.penalty)[0]]
+        self.log(f"[cmaes] fitness relative to the start ({self.cfg['init']}): its mean J + penalties "
+                 f"{100 * float(np.mean(st.fitness_ref)):.2f} % over {len(self.scenarios)} scenarios")
+
     def _log_generation(self, g: int, res: EvalResult, pop: int, sigma: float, wall: float,
                         paper: EvalResult | None = None) -> dict[str, Any]:
-        fit = res.fitness
+        fit = self._fitness(res)
         ib = int(np.argmin(fit[:pop]))
         wobs = sorted({sc[0] for sc in self.scenarios})
         row: dict[str, Any] = {
@@ -297,6 +320,11 @@ class Trainer:
         snapshot, snap_gen = st.dumps(), st.generation
         reason = "done"
         try:
+            try:
+                self._fitness_reference()
+            except (Interrupted, KeyboardInterrupt):
+                reason = "interrupted"
+                total = st.generation  # (no generation is run)
             while st.generation < total:
                 t0 = time.perf_counter()
                 X = np.asarray(st.es.ask(), dtype=np.float64)
@@ -307,7 +335,7 @@ class Trainer:
                 except (Interrupted, KeyboardInterrupt):
                     reason = "interrupted"
                     break
-                fit = res.fitness
+                fit = self._fitness(res)
                 st.es.tell(list(X), [float(f) for f in fit[:pop]])
                 if st.small_regime:
                     st.evals_small += pop

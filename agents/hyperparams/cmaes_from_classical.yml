@@ -15,6 +15,9 @@
 #   0.93 for the 30-s episodes (their start-up drills slower: near dynwob-tuned, the 30-s ROP ratios on the
 #   training grid were 0.81-0.94 where the 100-s paper ones were 0.94-0.99; at 0.975 the penalty was a third of
 #   the fitness);
+# * fitness relative: each training scenario's J + penalty over the start's (dynwob-tuned's), averaged -- every
+#   scenario counts by its improvement, as "beats the baseline at every WOB" does; with the plain mean
+#   (--params fitness=mean) the search let the easy 100-kN cases get worse while it cut the large J elsewhere;
 # * record_paper: each generation's best also on the paper cases, what benchmarks/bench_train.py --time-to-beat
 #   reads.
 DrillString-v0:
@@ -41,6 +44,7 @@ DrillString-v0:
   env_kwargs: {t_end: 30}
   sigma_scale: {bias: 5, startup: 5, string_torque: 3}
   penalties: {torque_rate: 0.0, wob_rate: 0.0, rop_shortfall: 3.0, rop_floor: 0.93}
+  fitness: relative
   record_paper: true
   checkpoint_every: 1
   keep_checkpoints: 2
