@@ -413,3 +413,22 @@ def test_sigma_scale_gives_per_parameter_steps():
     spread = x.std(axis=0)
     i_start, i_plain = names.index("torque:startup_1s*hat_100kN"), names.index("torque:speed_error*hat_100kN")
     assert spread[i_start] / spread[i_plain] == pytest.approx(5.0, rel=0.15)
+
+
+def test_relative_fitness_is_the_mean_ratio_to_the_start(tmp_path):
+    """fitness: relative -- the start is scored once (TrainState.fitness_ref, per scenario) and each candidate's
+    fitness is the mean over the scenarios of its J + penalty over the start's."""
+    run = tmp_path / "run"
+    assert tiny_run(run, 2, *TINY[2:], "fitness=relative") == 0
+    st = TrainState.loads(latest_checkpoint(run / "checkpoints").read_bytes())
+    cfg = PolicyConfig()
+    x0 = initial_params(cfg, "dynwob")
+    import yaml
+
+    pen = yaml.safe_load((run / "config.yml").read_text())["penalties"]  # (cmaes.yml's ROP rule)
+    spec = EvalSpec("DrillString-v0", {"t_end": 2.0}, ((120.0, 100.0), (160.0, 100.0)), cfg.to_dict(), pen)
+    ref = BatchEvaluator(spec).evaluate(x0, [0, 1])
+    assert st.fitness_ref == [float(v) for v in (ref.J + ref.penalty)[0]]
+    best = BatchEvaluator(spec).evaluate(st.best_params, [0, 1])
+    assert st.best_fitness == pytest.approx(float(np.mean((best.J + best.penalty)[0] / np.array(st.fitness_ref))),
+                                            rel=1e-12)
