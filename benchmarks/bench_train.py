@@ -3,7 +3,7 @@ DummyVecEnv of single envs, and where the time goes; and (``--time-to-beat``) th
 algorithm's runs first beat the best classical baseline at all four paper WOBs.
 
     python benchmarks/bench_train.py [--steps 8000] [--control-dt 0.1] [--repeats 2]
-    python benchmarks/bench_train.py --time-to-beat runs/scoreboard/*_seed* [--bare-rows 216]
+    python benchmarks/bench_train.py --time-to-beat runs/scoreboard/*_seed* [--bare-rows 216] [--baselines-json PATH]
 
 **Time to beat** (:mod:`evaluation.time_to_beat`): the targets are the lowest J of the classical baselines at 100
 / 120 / 140 / 160 kN, 100 rpm -- of all of them (paper, tuned, industrial, model-based ``observer-lqr-tuned``)
@@ -132,7 +132,9 @@ def _grad_steps(model) -> int:
     return n
 
 
-def time_to_beat(runs: list[str], bare_rows: int) -> int:
+def time_to_beat(runs: list[str], bare_rows: int, baselines_json: str | None = None) -> int:
+    import json
+
     from evaluation.time_to_beat import (
         CLASSICAL,
         MODEL_FREE,
@@ -145,7 +147,15 @@ def time_to_beat(runs: list[str], bare_rows: int) -> int:
         unlike,
     )
 
-    rows = baseline_rows()
+    cached = Path(baselines_json) if baselines_json else None
+    if cached is not None and cached.is_file():
+        rows = {float(w): {n: tuple(v) for n, v in per.items()} for w, per in json.loads(cached.read_text()).items()}
+        print(f"baselines' J and ROP ratio read from {cached} (written by an earlier --baselines-json run)")
+    else:
+        rows = baseline_rows()
+        if cached is not None:
+            cached.parent.mkdir(parents=True, exist_ok=True)
+            cached.write_text(json.dumps({str(w): per for w, per in rows.items()}, indent=1) + "\n")
     rivals = {"best classical": best_of(rows, CLASSICAL), "best model-free": best_of(rows, MODEL_FREE)}
     for label, best in rivals.items():
         print(f"{label} baseline (DrillString-v0, eq. 6, 100 rpm; J, ROP ratio): "
@@ -209,6 +219,8 @@ def main(argv=None) -> None:
                    help="run folders: print the wall time until each first beats the best classical baseline at "
                    "all four paper WOBs (no training is done)")
     p.add_argument("--bare-rows", type=int, default=216, help="rows of the bare make_vec rate (--time-to-beat)")
+    p.add_argument("--baselines-json", metavar="PATH", help="--time-to-beat: read the baselines' J and ROP ratio "
+                   "from PATH if it exists, else compute them and write them there (they take minutes)")
     p.add_argument("--steps", type=int, default=8000, help="env steps per learn() run")
     p.add_argument("--control-dt", type=float, default=0.1)
     p.add_argument("--repeats", type=int, default=2,
@@ -216,7 +228,7 @@ def main(argv=None) -> None:
                    "(a shared machine's load comes and goes)")
     args = p.parse_args(argv)
     if args.time_to_beat:
-        time_to_beat(args.time_to_beat, args.bare_rows)
+        time_to_beat(args.time_to_beat, args.bare_rows, args.baselines_json)
         return
     bare = bare_env_rate(args.control_dt, 5000)
     print(f"bare env.step (random actions, control_dt {args.control_dt:g} s): {bare:,.0f} steps/s")
