@@ -45,10 +45,26 @@ DEFAULTS: dict[str, Any] = {
     "plateau_generations": 0,
     "plateau_tol": 1e-4,
     "cma_options": {},
+    # restarts (IPOP / BIPOP, Auger & Hansen 2005, Hansen 2009) when cma stops or the plateau rule fires
+    "restarts": 0,  # how many
+    "incpopsize": 2,  # IPOP: popsize x this at each large-population restart
+    "bipop": False,  # BIPOP: alternate large-population and small-population (smaller sigma) restarts
+    "restart_from": "start",  # "start": generation 0's mean (IPOP's own); "best": the best candidate so far
     # model selection on a protocol selection set (drill_env.protocol.SELECTIONS; null: the best training fitness)
     "selection": None,
     "selection_episodes": 16,
     "selection_every": 10,
+    # every generation, the generation's best candidate also on the paper cases (the four paper WOBs, 100 rpm,
+    # the env's nominal start and friction, the env's 100-s horizon whatever the training t_end):
+    # progress.csv's J_paper_<W>kN / rop_paper_<W>kN, what the time to beat the baselines reads
+    "record_paper": False,
+    # per-parameter initial step sizes: sigma0 x the factor of the first key contained in the parameter's name
+    # (agents.direct.features.PolicyConfig.param_names, e.g. {startup: 5, bias: 5}); cma's CMA_stds
+    "sigma_scale": {},
+    # the fitness over the training scenarios: "mean" of J + penalties, or "relative": the mean of each scenario's
+    # J + penalties over the start's (generation 0's mean, scored once), so that every scenario counts by how much
+    # it improves -- as "beats the baseline at every WOB" does -- not by its size
+    "fitness": "mean",
 }
 PENALTY_KEYS = ("torque_rate", "wob_rate", "rop_shortfall", "rop_floor")
 
@@ -136,6 +152,14 @@ def validate(cfg: dict[str, Any]) -> None:
     integer("checkpoint_every", 1)
     integer("keep_checkpoints", 1)
     integer("plateau_generations", 0)
+    integer("restarts", 0)
+    integer("incpopsize", 1)
+    if not isinstance(cfg["bipop"], bool):
+        raise CLIError(f"bipop must be true or false, got {cfg['bipop']!r}")
+    if cfg["fitness"] not in ("mean", "relative"):
+        raise CLIError(f"fitness = {cfg['fitness']!r} is not allowed; allowed: mean, relative")
+    if cfg["restart_from"] not in ("start", "best"):
+        raise CLIError(f"restart_from = {cfg['restart_from']!r} is not allowed; allowed: start, best")
     integer("selection_episodes", 1)
     integer("selection_every", 1)
     if cfg["selection"] is not None and cfg["selection"] not in SELECTIONS:
@@ -154,10 +178,14 @@ def validate(cfg: dict[str, Any]) -> None:
     for k, v in pen.items():
         if isinstance(v, bool) or not isinstance(v, (int, float)) or not (math.isfinite(v) and v >= 0):
             raise CLIError(f"penalties.{k} = {v!r} is out of range; allowed: number >= 0")
+    sc = cfg["sigma_scale"] or {}
+    if not isinstance(sc, dict) or not all(isinstance(v, (int, float)) and not isinstance(v, bool)
+                                           and math.isfinite(v) and v > 0 for v in sc.values()):
+        raise CLIError(f"sigma_scale = {sc!r}: expected {{name part: factor > 0, ...}}")
     for key in ("policy", "env_kwargs", "cma_options"):
         if not isinstance(cfg[key] or {}, dict):
             raise CLIError(f"{key} = {cfg[key]!r}: expected a mapping")
-    for key in ("eval_mean", "resample_seeds"):
+    for key in ("eval_mean", "resample_seeds", "record_paper"):
         if not isinstance(cfg[key], bool):
             raise CLIError(f"{key} must be true or false, got {cfg[key]!r}")
     scenarios_of(cfg)
@@ -176,7 +204,7 @@ def resolve_config(args) -> dict[str, Any]:
     cfg = copy.deepcopy(DEFAULTS)
     for src in (section, over):
         for k, v in src.items():
-            if k in ("policy", "penalties", "cma_options", "env_kwargs") and isinstance(v, dict):
+            if k in ("policy", "penalties", "cma_options", "env_kwargs", "sigma_scale") and isinstance(v, dict):
                 cfg[k] = {**(cfg[k] or {}), **v}
             else:
                 cfg[k] = v

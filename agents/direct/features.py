@@ -35,7 +35,9 @@ WOB_ref.
 **Initialisation** (:func:`initial_params`): ``zero`` (all zero: constant half torque; from scratch),
 ``pi`` (Theta reproduces the paper's Table 3 PI, eq. 3, with the same sample-and-hold correction as
 :class:`baselines.PIPolicy`: generation 0 of the search is the baseline -- a *warm start*), ``dynwob``
-(likewise the paper's PI with dynamic WOB, eq. 4, section 4.3). With ``schedule_wob="hat"`` on the paper
+(likewise the paper's PI with dynamic WOB, eq. 4, section 4.3); ``pi-tuned`` / ``dynwob-tuned`` the same
+structure with the tuned baselines' gains at each paper WOB (:func:`baselines.tuning.tune`, 100 rpm). With
+``schedule_wob="hat"`` on the paper
 WOBs the warm start is exactly the baseline at each paper WOB; with "linear" its gains are the
 least-squares line through the paper's gains (the per-WOB baseline only approximately). The MLP's first
 layer starts at seeded random weights, its output layer at zero, so its warm start is the linear one.
@@ -43,7 +45,9 @@ layer starts at seeded random weights, its output layer at zero, so its warm sta
 **Batched forward.** :func:`act` maps parameters of shape (B, P) (or (P,), shared) and observations (B,
 n_obs) to actions (B, 2) in numpy, with no loop over rows; every row's result is bitwise independent of the
 batch it is in (elementwise operations and fixed-length reductions only), so the trainer's batched
-evaluation of a population equals each candidate's own episode in ``gymnasium.make`` bit for bit.
+evaluation of a population equals each candidate's own episode in ``gymnasium.make`` bit for bit. ``act`` is
+the reference of the compiled policy (:mod:`agents.direct.compiled`: the same numbers inside the env's
+compiled tick); tanh is the C library's (:func:`libm_tanh`) in both.
 
 **Policy file** (:meth:`DirectPolicy.save`): JSON with the format tag, the policy config (features,
 schedule, class, env interface) and the parameter vector (Python floats round-trip exactly); no pickle, no
@@ -68,7 +72,7 @@ ACTIONS = ("torque", "wob")
 SQUASHES = ("clip", "tanh")
 SCHEDULE_WOB = ("none", "linear", "hat")
 SCHEDULE_RPM = ("none", "linear")
-INITS = ("zero", "pi", "dynwob")
+INITS = ("zero", "pi", "dynwob", "pi-tuned", "dynwob-tuned")
 #: Centre and half-width of the schedule variables s_W (kN) and s_w (rpm).
 WOB_CENTER_KN, WOB_HALF_KN = 130.0, 30.0
 RPM_CENTER, RPM_HALF = 100.0, 20.0
@@ -385,8 +389,27 @@ def schedule(cfg: PolicyConfig, x: np.ndarray) -> np.ndarray:
     return np.stack(cols, axis=1)
 
 
+def libm_tanh(z: np.ndarray) -> np.ndarray:
+    """tanh elementwise by the C library (``math.tanh``), not ``np.tanh``: numpy's SIMD tanh (SVML-derived, chosen
+    by the CPU) differs from the C library's in the last bit for about a third of float64 inputs, and the
+    compiled policy (:mod:`agents.direct.compiled`) gets the C library's from numba; with this one both agree
+    bit for bit on any CPU."""
+    z = np.asarray(z, dtype=np.float64)
+    return np.fromiter(map(math.tanh, z.ravel().tolist()), np.float64, z.size).reshape(z.shape)
+
+
 def act(cfg: PolicyConfig, params: np.ndarray, obs: np.ndarray, hist: History) -> np.ndarray:
     """Actions (B, 2) float32 of a batch: ``params`` (B, P) one row per observation, or (P,) shared."""
+    u = forward(cfg, params, obs, hist)
+    a = np.zeros((u.shape[0], 2), dtype=np.float32)
+    a[:, 0] = u[:, 0]
+    if u.shape[1] > 1:
+        a[:, 1] = u[:, 1]
+    return a
+
+
+def forward(cfg: PolicyConfig, params: np.ndarray, obs: np.ndarray, hist: History) -> np.ndarray:
+    """The squashed outputs (B, n_actions) float64 of :func:`act`, before the float32 actions."""
     phi, basis = features(cfg, obs, hist)
     b = phi.shape[0]
     p = np.asarray(params, dtype=np.float64)
@@ -410,25 +433,29 @@ def act(cfg: PolicyConfig, params: np.ndarray, obs: np.ndarray, hist: History) -
         w1 = p[:, j: j + h * d].reshape(p.shape[0], h, d)
         b1 = p[:, j + h * d: j + h * d + h]
         w2 = p[:, j + h * d + h: j + h * d + h + na * h].reshape(p.shape[0], na, h)
-        z = np.ascontiguousarray((w1 * xin[:, None, :]).sum(axis=-1) + b1)
-        u = u + (w2 * np.tanh(z)[:, None, :]).sum(axis=-1)
-    u = np.clip(u, -1.0, 1.0) if cfg.squash == "clip" else np.tanh(np.ascontiguousarray(u))
-    a = np.zeros((b, 2), dtype=np.float32)
-    a[:, 0] = u[:, 0]
-    if na > 1:
-        a[:, 1] = u[:, 1]
-    return a
+        z = (w1 * xin[:, None, :]).sum(axis=-1) + b1
+        u = u + (w2 * libm_tanh(z)[:, None, :]).sum(axis=-1)
+    return np.clip(u, -1.0, 1.0) if cfg.squash == "clip" else libm_tanh(u)
 
 
 # --------------------------------------------------------------------------------------------------
 # initialisation
 
 
-def _paper_gain_curves(init: str) -> tuple[list[float], list[float], list[float], list[float]]:
-    """(WOBs kN, K_p N m s, K_i N m, K_w kN s/rad) of the paper's baseline ``init`` ("pi" or "dynwob")."""
+def _paper_gain_curves(init: str, cfg: PolicyConfig | None = None
+                       ) -> tuple[list[float], list[float], list[float], list[float]]:
+    """(WOBs kN, K_p N m s, K_i N m, K_w kN s/rad) of the baseline ``init`` at the paper WOBs: the paper's ("pi",
+    "dynwob") or the tuned ones ("pi-tuned", "dynwob-tuned": :func:`baselines.tuning.tune` at each paper WOB,
+    100 rpm from 70 rpm, eq. (6), ideal actuation -- ``DrillString-v0``'s nominal cases; cached on disk)."""
+    wobs = [100.0, 120.0, 140.0, 160.0]
+    if init.endswith("-tuned"):
+        from baselines.tuning import tune
+
+        kw = {} if cfg is None else {"torque_max_knm": cfg.torque_max_knm, "wob_offset_frac": cfg.wob_offset_frac}
+        g = [tune(wob_kn=w, rpm=100.0, dynamic=init == "dynwob-tuned", **kw) for w in wobs]
+        return wobs, [x.kp for x in g], [x.ki for x in g], [x.kw if init == "dynwob-tuned" else 0.0 for x in g]
     from baselines import paper_gains
 
-    wobs = [100.0, 120.0, 140.0, 160.0]
     g = [paper_gains(w, init) for w in wobs]
     return wobs, [x["kp"] for x in g], [x["ki"] for x in g], [x["kw"] for x in g]
 
@@ -447,9 +474,10 @@ def initial_params(cfg: PolicyConfig, init: str = "pi", seed: int = 0) -> np.nda
         return p
     if cfg.squash != "clip" or not cfg.has_linear:
         raise ValueError(f"init = {init!r} needs squash 'clip' and a linear part (class linear, or mlp with skip)")
-    if init == "dynwob" and "wob" not in cfg.actions:
-        raise ValueError("init = 'dynwob' needs the wob action (policy.actions [torque, wob])")
-    wobs, kp, ki, kw = _paper_gain_curves(init)
+    dynamic = init.startswith("dynwob")
+    if dynamic and "wob" not in cfg.actions:
+        raise ValueError(f"init = {init!r} needs the wob action (policy.actions [torque, wob])")
+    wobs, kp, ki, kw = _paper_gain_curves(init, cfg)
     tmax = cfg.torque_max_knm * 1e3
     # per unit of gain, the feature coefficients: u0 = -1 + 2 K_p e_w / T_max + 2 K_i e_th / T_max
     curves = {
@@ -457,11 +485,11 @@ def initial_params(cfg: PolicyConfig, init: str = "pi", seed: int = 0) -> np.nda
         (0, "speed_error"): lambda w: 2.0 * np.interp(w, wobs, kp) * OMEGA_SCALE / tmax,
         (0, "angle_error"): lambda w: 2.0 * np.interp(w, wobs, ki) * ANGLE_SCALE / tmax,
     }
-    if init == "dynwob":
+    if dynamic:
         # eq. (4): WOB offset K_w (w_t - w_ref) = a1 frac WOB_ref, so a1 = -K_w (100 rpm) speed_error / (frac WOB_ref)
         frac = cfg.wob_offset_frac
         if frac == 0.0:
-            raise ValueError("init = 'dynwob' needs wob_offset_frac > 0")
+            raise ValueError(f"init = {init!r} needs wob_offset_frac > 0")
         curves[(1, "speed_error")] = lambda w: -np.interp(w, wobs, kw) * 1e3 * OMEGA_SCALE / (frac * w * 1e3)
     basis, nf = cfg.schedule_basis, len(cfg.features)
     base = cfg.base_features

@@ -67,7 +67,7 @@ from typing import Any
 
 import numpy as np
 
-from agents.direct.checkpoints import TrainState, _atomic_write, new_state, save_checkpoint
+from agents.direct.checkpoints import TrainState, _atomic_write, new_state, restart_state, save_checkpoint
 from agents.direct.config import (
     ALGO,
     MEAN_POLICY_FILE,
@@ -134,6 +134,13 @@ class Trainer:
             sel_scen, self.sel_seeds = selection_scenarios(cfg)
             self.sel_evaluator = BatchEvaluator(EvalSpec(cfg["env_id"], dict(cfg["env_kwargs"]), sel_scen,
                                                          self.pcfg.to_dict(), dict(cfg["penalties"])))
+        self.paper_evaluator = None
+        if cfg.get("record_paper"):  # the paper cases: the training env without its randomization, 100 s
+            from drill_env.paper import TABLE3_WOBS_KN
+
+            kw = {k: v for k, v in cfg["env_kwargs"].items() if k not in ("randomize", "t_end")}  # paper horizon
+            self.paper_evaluator = BatchEvaluator(EvalSpec(cfg["env_id"], kw, tuple((w, 100.0) for w in TABLE3_WOBS_KN),
+                                                           self.pcfg.to_dict(), dict(cfg["penalties"])))
         self.backend = backend
         if backend == "ray":
             self.evaluator = RayEvaluator(self.spec, ray_address, ray_cpus)
@@ -152,8 +159,32 @@ class Trainer:
             self.writer = SummaryWriter(log_dir=str(self.run_paths.tb), purge_step=purge)
         return self.writer
 
-    def _log_generation(self, g: int, res: EvalResult, pop: int, sigma: float, wall: float) -> dict[str, Any]:
-        fit = res.fitness
+    def _fitness(self, res: EvalResult) -> np.ndarray:
+        """The fitness of each candidate: ``res.fitness``, or with ``fitness: relative`` the mean over the
+        scenarios of (J + penalty) / the start's (:attr:`TrainState.fitness_ref`)."""
+        if self.cfg.get("fitness", "mean") == "relative":
+            return ((res.J + res.penalty) / np.asarray(self.state.fitness_ref)[None, :]).mean(axis=1)
+        return res.fitness
+
+    def _fitness_reference(self) -> None:
+        """fitness "relative": score the start (generation 0's mean) once on the training scenarios."""
+        st = self.state
+        if self.cfg.get("fitness", "mean") != "relative" or st.fitness_ref is not None:
+            return
+        from agents.direct.checkpoints import start_params
+
+        x0 = start_params(self.pcfg, self.cfg["init"], seed=self.cfg["seed"])
+        t0 = time.perf_counter()
+        res = self.evaluator.evaluate(x0[None], seeds_for(self.cfg, 0, len(self.scenarios)), stop=self.stop)
+        st.wall_s += time.perf_counter() - t0
+        st.env_steps += res.env_steps
+        st.fitness_ref = [max(float(v), 1e-3) for v in (res.J + res.penalty)[0]]
+        self.log(f"[cmaes] fitness relative to the start ({self.cfg['init']}): its mean J + penalties "
+                 f"{100 * float(np.mean(st.fitness_ref)):.2f} % over {len(self.scenarios)} scenarios")
+
+    def _log_generation(self, g: int, res: EvalResult, pop: int, sigma: float, wall: float,
+                        paper: EvalResult | None = None) -> dict[str, Any]:
+        fit = self._fitness(res)
         ib = int(np.argmin(fit[:pop]))
         wobs = sorted({sc[0] for sc in self.scenarios})
         row: dict[str, Any] = {
@@ -176,6 +207,14 @@ class Trainer:
                 row[f"J_mean_policy_{w:g}kN"] = float(res.J[pop, sel].mean())
         for i, sc in enumerate(self.scenarios):  # per scenario: what the time to beat the baselines reads
             row[f"J_best_{_scenario_key(*sc)}"] = float(res.J[ib, i])
+            if res.rop is not None:
+                row[f"rop_best_{_scenario_key(*sc)}"] = float(res.rop[ib, i])
+        if paper is not None:
+            for i, sc in enumerate(self.paper_evaluator.spec.scenarios):
+                row[f"J_paper_{sc[0]:g}kN"] = float(paper.J[0, i])
+                row[f"rop_paper_{sc[0]:g}kN"] = float(paper.rop[0, i])
+        row["restart"] = self.state.restart
+        row["popsize"] = pop
         row["wall_s"] = self.state.wall_s
         row["gen_wall_s"] = wall
         row["env_steps"] = self.state.env_steps
@@ -281,6 +320,11 @@ class Trainer:
         snapshot, snap_gen = st.dumps(), st.generation
         reason = "done"
         try:
+            try:
+                self._fitness_reference()
+            except (Interrupted, KeyboardInterrupt):
+                reason = "interrupted"
+                total = st.generation  # (no generation is run)
             while st.generation < total:
                 t0 = time.perf_counter()
                 X = np.asarray(st.es.ask(), dtype=np.float64)
@@ -291,8 +335,12 @@ class Trainer:
                 except (Interrupted, KeyboardInterrupt):
                     reason = "interrupted"
                     break
-                fit = res.fitness
+                fit = self._fitness(res)
                 st.es.tell(list(X), [float(f) for f in fit[:pop]])
+                if st.small_regime:
+                    st.evals_small += pop
+                else:
+                    st.evals_large += pop
                 st.rng_state = st.es.opts["randn"].state
                 improved = False
                 for i in range(batch.shape[0]):
@@ -301,11 +349,19 @@ class Trainer:
                         st.best_J, st.best_generation = [float(j) for j in res.J[i]], st.generation + 1
                         st.best_what = "distribution mean" if i >= pop else "candidate"
                         improved = True
+                paper = None
+                if self.paper_evaluator is not None:  # part of the training's wall time, like an SB3 evaluation
+                    try:
+                        paper = self.paper_evaluator.evaluate(X[int(np.argmin(fit[:pop]))][None], [0] * 4,
+                                                              stop=self.stop)
+                    except (Interrupted, KeyboardInterrupt):
+                        reason = "interrupted"
+                        break
                 wall = time.perf_counter() - t0
                 st.wall_s += wall
                 st.env_steps += res.env_steps
                 st.history.append(st.best_fitness)
-                row = self._log_generation(st.generation + 1, res, pop, float(st.es.sigma), wall)
+                row = self._log_generation(st.generation + 1, res, pop, float(st.es.sigma), wall, paper)
                 st.generation += 1
                 if self.sel_evaluator is not None and (st.generation % int(cfg["selection_every"]) == 0
                                                        or st.generation >= total):
@@ -349,18 +405,30 @@ class Trainer:
                     reason = "budget"
                     break
                 pg = int(cfg["plateau_generations"])
-                if pg and len(st.history) > pg and st.history[-pg - 1] - st.history[-1] < float(cfg["plateau_tol"]):
-                    reason = "plateau"
-                    break
+                since = st.generation - st.restart_generation
+                stop = ""
+                if pg and since > pg and st.history[-pg - 1] - st.history[-1] < float(cfg["plateau_tol"]):
+                    stop = "plateau"
                 cma_stop = {k: v for k, v in st.es.stop().items() if k not in ("maxiter",)}
                 if cma_stop:
-                    reason = f"cma stop {cma_stop}"
+                    stop = f"cma stop {cma_stop}"
+                if stop and st.restart < int(cfg["restarts"]):
+                    self.log(f"[cmaes] {stop} after generation {st.generation}: "
+                             f"{restart_state(st, cfg, self.pcfg)}")
+                    st.restart_generation = st.generation
+                    pop = st.es.popsize
+                    snapshot = st.dumps()  # the restarted state, so that a resume continues from it
+                    save_checkpoint(self.run_paths, snapshot, st.generation, int(cfg["keep_checkpoints"]))
+                elif stop:
+                    reason = stop
                     break
         finally:
             self.stop.uninstall()
             if self.writer is not None:
                 self.writer.close()
             self.evaluator.close()
+            if self.paper_evaluator is not None:
+                self.paper_evaluator.close()
         # every stop leaves the state at the last completed generation as a checkpoint
         ck = save_checkpoint(self.run_paths, snapshot, snap_gen, int(cfg["keep_checkpoints"]))
         self._save_best()

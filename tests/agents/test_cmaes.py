@@ -345,3 +345,90 @@ def test_bad_selection_is_one_line(tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["train.py: error: selection = 'v0-test' is not allowed; allowed: train-grid, env-random (or null: "
                    "the best training fitness)"]
+
+
+def test_tuned_warm_start_is_the_tuned_baseline(monkeypatch):
+    """init dynwob-tuned: the hat schedule holds the tuned dynamic-WOB gains of each paper WOB (baselines.tuning.tune,
+    replaced here by fixed gains), so the initial policy acts as DynamicWOBPolicy with them."""
+    from types import SimpleNamespace
+
+    import baselines.tuning
+    from baselines import DynamicWOBPolicy
+
+    gains = {100.0: (687.5, 343.75, 4.0), 120.0: (612.5, 290.625, 4.0), 140.0: (568.75, 237.5, 3.0),
+             160.0: (556.25, 175.0, 2.0)}
+    monkeypatch.setattr(baselines.tuning, "tune", lambda wob_kn, rpm, dynamic, **kw: SimpleNamespace(
+        kp=gains[wob_kn][0], ki=gains[wob_kn][1], kw=gains[wob_kn][2] if dynamic else 0.0))
+    cfg = PolicyConfig(schedule_wob="hat")
+    policy = DirectPolicy(cfg, initial_params(cfg, "dynwob-tuned"))
+    for wob, (kp, ki, kw) in gains.items():
+        env = gym.make("DrillString-v0", wob_kn=wob, t_end=4.0)
+        ref = DynamicWOBPolicy.for_env(env, kp=kp, ki=ki, kw=kw)
+        obs, _ = env.reset(seed=0)
+        worst, start = 0.0, True
+        for _ in range(400):
+            a, _ = policy.predict(obs, episode_start=[start])
+            start = False
+            b, _ = ref.predict(obs)
+            worst = max(worst, float(np.abs(a - b).max()))
+            obs, *_ = env.step(b)
+        env.close()
+        assert worst < 1e-6, (wob, worst)
+
+
+def test_ipop_restart_doubles_the_population_and_resumes_identically(tmp_path):
+    """restarts: the plateau rule (here after every generation) restarts cma with popsize x incpopsize from the
+    best so far (restart_from: best); progress.csv records it, and a resume after a restart continues it."""
+    import csv
+
+    extra = (*TINY[2:], "restarts=2", "plateau_generations=1", "plateau_tol=10", "restart_from=best")
+    a, b = tmp_path / "a", tmp_path / "b"
+    assert tiny_run(a, 5, *extra) == 0
+    with open(a / "progress.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert [int(r["popsize"]) for r in rows] == [4, 4, 8, 8, 16]
+    assert [int(r["restart"]) for r in rows] == [0, 0, 1, 1, 2]
+    assert tiny_run(b, 3, *extra) == 0
+    assert train.main(["--resume", str(b), "--generations", "5"]) == 0
+    sa = TrainState.loads(latest_checkpoint(a / "checkpoints").read_bytes())
+    sb = TrainState.loads(latest_checkpoint(b / "checkpoints").read_bytes())
+    assert sa.restart == sb.restart == 2 and sa.es.popsize == sb.es.popsize == 16
+    assert np.array_equal(sa.es.mean, sb.es.mean) and np.array_equal(sa.best_params, sb.best_params)
+
+
+def test_sigma_scale_gives_per_parameter_steps():
+    """sigma_scale: each parameter's initial step is sigma0 x the factor of the first key in its name (cma's
+    CMA_stds); the strategy samples with those spreads."""
+    from agents.direct.checkpoints import new_state, sigma_stds
+
+    cfg = PolicyConfig()
+    run_cfg = {"init": "zero", "seed": 0, "sigma0": 0.01, "popsize": 6, "cma_options": {"CMA_diagonal": True},
+               "sigma_scale": {"startup": 5.0, "bias": 3.0}}
+    stds = sigma_stds(run_cfg, cfg)
+    names = cfg.param_names()
+    assert all(stds[i] == (5.0 if "startup" in n else 3.0 if "bias" in n else 1.0) for i, n in enumerate(names))
+    assert sigma_stds({**run_cfg, "sigma_scale": {}}, cfg) is None
+    es = new_state(run_cfg, cfg).es
+    x = np.asarray(es.ask(number=2000))
+    spread = x.std(axis=0)
+    i_start, i_plain = names.index("torque:startup_1s*hat_100kN"), names.index("torque:speed_error*hat_100kN")
+    assert spread[i_start] / spread[i_plain] == pytest.approx(5.0, rel=0.15)
+
+
+def test_relative_fitness_is_the_mean_ratio_to_the_start(tmp_path):
+    """fitness: relative -- the start is scored once (TrainState.fitness_ref, per scenario) and each candidate's
+    fitness is the mean over the scenarios of its J + penalty over the start's."""
+    run = tmp_path / "run"
+    assert tiny_run(run, 2, *TINY[2:], "fitness=relative") == 0
+    st = TrainState.loads(latest_checkpoint(run / "checkpoints").read_bytes())
+    cfg = PolicyConfig()
+    x0 = initial_params(cfg, "dynwob")
+    import yaml
+
+    pen = yaml.safe_load((run / "config.yml").read_text())["penalties"]  # (cmaes.yml's ROP rule)
+    spec = EvalSpec("DrillString-v0", {"t_end": 2.0}, ((120.0, 100.0), (160.0, 100.0)), cfg.to_dict(), pen)
+    ref = BatchEvaluator(spec).evaluate(x0, [0, 1])
+    assert st.fitness_ref == [float(v) for v in (ref.J + ref.penalty)[0]]
+    best = BatchEvaluator(spec).evaluate(st.best_params, [0, 1])
+    assert st.best_fitness == pytest.approx(float(np.mean((best.J + best.penalty)[0] / np.array(st.fitness_ref))),
+                                            rel=1e-12)
