@@ -32,13 +32,16 @@ them): none of them has a v0-test context in its training or selection set, so v
   friction (reset seeds 0-11); selected on the same rows.
 * `sac`, `sac_rop`, `ppo` (v0): WOB U[100, 160] x omega_ref U[80, 120] from 70 rpm, nominal friction (envs
   seeded 0-7); selected on the paper WOBs at 100 rpm (seed 0).
+* `sac_split` (v0): the train split -- ``randomize="train"``, grid nodes with friction in [0.85, 1.15] (envs seeded
+  1-8); selected on ``train-grid`` (16 grid episodes from selection seeds).
 * `cmaes_rig` (rig): WOB {100, ..., 160} x omega_ref {60, 90, 120}, the rest drawn by the rig's randomization
   (seeds 0-299011, new ones every generation); selected on the same rows.
 * `sac_rig` (rig): the rig's randomization (envs seeded 0-7); selected on the nominal rig at the paper WOBs.
 
 So `paper` is in-sample for every v0 agent (its WOBs and 100 rpm are training or selection points), and the
 nominal rig is `sac_rig`'s selection scenario. v0-test differs from every v0 agent's training in its initial
-speed (60 / 80 rpm, never 70) and friction; on v0 the rig agents run off their training env. Today's
+speed (60 / 80 rpm, never 70 -- or, for `sac_split`, never a grid node's 50 / 70 / 90) and in its WOB and
+omega_ref off the grid; on v0 the rig agents run off their training env. Today's
 scoreboard draws its randomized rig episodes from seeds 0, 1, ..., the very reset seeds the rig trainers used
 (the first 8 are `sac_rig`'s first training episodes); rig-test's seeds are reserved instead.
 

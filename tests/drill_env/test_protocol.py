@@ -254,8 +254,11 @@ def test_shipped_agents_on_v0_test_are_out_of_sample():
     """What each shipped agent trained on, against v0-test (the data behind the README's train-split lines)."""
     sources = [s for s in shipped_sources() if s.name.startswith("agents/pretrained/")]
     for s in sources:
-        if s.env_id == P.V0_ID:  # trained on v0: fixed start 70 rpm and nominal friction, which v0-test is not
-            assert s.dims["initial_rpm"] == (70.0,) and s.dims["friction_a1"] == (1.0,), s.name
+        if s.env_id == P.V0_ID:  # trained on v0: fixed start 70 rpm and nominal friction, which v0-test is not;
+            g = P.TRAINING_GRID  # or the train split: only grid nodes, none of them a v0-test coordinate
+            on_grid = all(isinstance(s.dims[k], tuple) and set(s.dims[k]) <= set(v) for k, v in
+                          (("wob_kn", g.wob_kn), ("rpm", g.rpm), ("initial_rpm", g.initial_rpm)))
+            assert on_grid or (s.dims["initial_rpm"] == (70.0,) and s.dims["friction_a1"] == (1.0,)), s.name
         assert not any(s.covers(c) for c in P.V0_TEST_CONTEXTS if s.env_id == P.V0_ID), s.name
 
 
