@@ -103,6 +103,7 @@ def env_j(env_kwargs: dict[str, Any], pts: np.ndarray, dynamic: bool, seeds: tup
     import gymnasium as gym
 
     import drill_env  # noqa: F401  (registers the ids)
+    from drill_env.rollout import deviation_sums_vec
 
     pts = np.atleast_2d(np.asarray(pts, dtype=np.float64))
     rows = np.repeat(pts, len(seeds), axis=0)
@@ -117,17 +118,7 @@ def env_j(env_kwargs: dict[str, Any], pts: np.ndarray, dynamic: bool, seeds: tup
             if dynamic:
                 gains["kw"] = r[:, 2].copy()
             pol = (DynamicWOBPolicy if dynamic else PIPolicy).for_env(venv, **gains, **policy_kwargs)
-            obs, _ = venv.reset(seed=[int(x) for x in s])
-            n_ticks = venv.unwrapped.max_episode_steps
-            total = np.zeros(n)
-            failed = np.zeros(n, dtype=bool)
-            first = np.ones(n, dtype=bool)
-            for _ in range(n_ticks):
-                a, _ = pol.predict(obs, episode_start=first)
-                first = np.zeros(n, dtype=bool)
-                obs, _, term, _, info = venv.step(a)
-                total += np.where(failed, 0.0, -info["reward_deviation"])
-                failed |= term
+            total, failed, n_ticks = deviation_sums_vec(venv, pol, [int(x) for x in s])
         finally:
             venv.close()
         J[lo:lo + n] = np.where(failed, np.inf, total / n_ticks)
@@ -208,6 +199,36 @@ def tune_through_env(env_kwargs: dict[str, Any], kernel: TunedGains, *, dynamic:
     return res
 
 
+def _tuned(env, dynamic: bool, grid, cache: bool, log, policy_kwargs: dict[str, Any]):
+    """The kernel search for ``env``'s nominal scenario and law (:func:`baselines.tuning.tune`); on an env with
+    sensor noise or delay (the rig) then the search through the env, which sees them."""
+    from .tuning import _nominal, env_law, tune
+
+    r = tune(**_nominal(env), dynamic=dynamic, law=env_law(env), grid=grid, cache=cache, log=log)
+    cfg = env.unwrapped.config
+    if needs_env_stage(cfg):
+        r = tune_through_env(cfg.as_kwargs(), r, dynamic=dynamic, cache=cache, log=log, **policy_kwargs)
+    return r
+
+
+def tuned_pi(env, *, grid=None, cache: bool = True, log=None, **policy_kwargs: Any) -> PIPolicy:
+    """``pi-tuned``: the PI with the gains tuned for ``env``'s nominal scenario and law -- the kernel search,
+    then, on an env with sensor noise or delay, the search through the env."""
+    r = _tuned(env, False, grid, cache, log, policy_kwargs)
+    pol = PIPolicy.for_env(env, kp=r.kp, ki=r.ki, **policy_kwargs)
+    pol.tuning = r
+    return pol
+
+
+def tuned_dynwob(env, *, grid=None, cache: bool = True, log=None, **policy_kwargs: Any) -> DynamicWOBPolicy:
+    """``dynwob-tuned``: the dynamic-WOB policy with K_p, K_i, K_w tuned likewise."""
+    r = _tuned(env, True, grid, cache, log, policy_kwargs)
+    pol = DynamicWOBPolicy.for_env(env, kp=r.kp, ki=r.ki, kw=r.kw, **policy_kwargs)
+    pol.tuning = r
+    return pol
+
+
 _source_fingerprint()  # read at import: an edit after it cannot label the old code's results
 
-__all__ = ["tune_through_env", "env_j", "candidates", "needs_env_stage", "EnvTunedGains", "NOISE_SEEDS"]
+__all__ = ["tune_through_env", "env_j", "candidates", "needs_env_stage", "EnvTunedGains", "NOISE_SEEDS", "tuned_pi",
+           "tuned_dynwob"]

@@ -29,12 +29,11 @@ from __future__ import annotations
 from collections.abc import Callable
 from typing import Any
 
-from .env_tuning import EnvTunedGains
+from .env_tuning import EnvTunedGains, tuned_dynwob, tuned_pi
 from .observer_lqr import ObserverLQRPolicy
 from .observer_lqr_tuning import tuned_observer_lqr
 from .policies import DynamicWOBPolicy, PIPolicy, paper_gains
 from .softspeed import SoftSpeedPolicy
-from .tuning import tuned_dynwob, tuned_pi
 from .ztorque import ZTorquePolicy
 
 #: The paper's Figure 6 PI (J = 81.5 % at 120 kN), the same at every WOB.

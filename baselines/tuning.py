@@ -11,9 +11,9 @@ least J of eq. (5) win. It searches:
   of eq. (4) capped at (1 + ``wob_offset_frac``) WOB_ref (the kernel has no lower WOB clip; the env's
   action also clips at (1 - ``wob_offset_frac``) WOB_ref), and the env's nominal top-drive and hook-load
   lags and slew limits (``DrillStringRig-v0``'s; none for ``DrillString-v0``). Sensor noise and delay live
-  in the env shell, not the kernel: this search does not see them -- on an env with either (the rig),
-  ``pi-tuned`` / ``dynwob-tuned`` then re-tune through the env, noise and delay included, from this search's
-  optimum (:mod:`baselines.env_tuning`: mean J over three fixed noise seeds);
+  in the env shell, not the kernel: this search does not see them -- on an env with either (the rig), the
+  registry's ``pi-tuned`` / ``dynwob-tuned`` then re-tune through the env, noise and delay included, from this
+  search's optimum (:mod:`baselines.env_tuning`: mean J over three fixed noise seeds);
 * the continuous PI of eq. (3)/(4) (the kernel's, the env's policy reproduces it within 0.3 points at the
   10 ms tick through the delay compensation of :class:`~baselines.policies.PIPolicy`).
 
@@ -503,22 +503,9 @@ def env_law(env) -> BitRockLaw:
     return BitRockLaw(source=cfg.friction_source, scale_a1=a1, scale_a2=a2, scale_beta=beta)
 
 
-def _tuned(env, dynamic: bool, grid: Grid | None, cache: bool, log, policy_kwargs: dict[str, Any]):
-    """The kernel search for ``env``'s nominal scenario and law; on an env with sensor noise or delay (the rig)
-    then the search through the env (:mod:`baselines.env_tuning`), which sees them."""
-    r = tune(**_nominal(env), dynamic=dynamic, law=env_law(env), grid=grid, cache=cache, log=log)
-    cfg = env.unwrapped.config
-    from .env_tuning import needs_env_stage, tune_through_env
-
-    if needs_env_stage(cfg):
-        r = tune_through_env(cfg.as_kwargs(), r, dynamic=dynamic, cache=cache, log=log, **policy_kwargs)
-    return r
-
-
 def tuned_pi(env, *, grid: Grid | None = None, cache: bool = True, log=None, **policy_kwargs: Any) -> PIPolicy:
-    """``pi-tuned``: the PI policy with the gains tuned for ``env``'s nominal scenario and law (with its sensor
-    noise and delay, where it has any: :mod:`baselines.env_tuning`)."""
-    r = _tuned(env, False, grid, cache, log, policy_kwargs)
+    """``pi-tuned``: the PI policy with the gains tuned for ``env``'s nominal scenario and law."""
+    r = tune(**_nominal(env), dynamic=False, law=env_law(env), grid=grid, cache=cache, log=log)
     pol = PIPolicy.for_env(env, kp=r.kp, ki=r.ki, **policy_kwargs)
     pol.tuning = r
     return pol
@@ -526,9 +513,8 @@ def tuned_pi(env, *, grid: Grid | None = None, cache: bool = True, log=None, **p
 
 def tuned_dynwob(env, *, grid: Grid | None = None, cache: bool = True, log=None,
                  **policy_kwargs: Any) -> DynamicWOBPolicy:
-    """``dynwob-tuned``: the dynamic-WOB policy with K_p, K_i, K_w tuned for ``env``'s nominal scenario (with its
-    sensor noise and delay, where it has any)."""
-    r = _tuned(env, True, grid, cache, log, policy_kwargs)
+    """``dynwob-tuned``: the dynamic-WOB policy with K_p, K_i, K_w tuned for ``env``'s nominal scenario."""
+    r = tune(**_nominal(env), dynamic=True, law=env_law(env), grid=grid, cache=cache, log=log)
     pol = DynamicWOBPolicy.for_env(env, kp=r.kp, ki=r.ki, kw=r.kw, **policy_kwargs)
     pol.tuning = r
     return pol

@@ -5,7 +5,8 @@ vector env, recorded as trajectories, and their :mod:`drill_env.metrics` under o
 - :func:`run_episodes_vec`: one episode per reset seed on a vector env (e.g. the native
   ``DrillStringVectorEnv``, one batched ``predict`` per tick), ``num_envs`` at a time;
 - :func:`episode_metrics`: the metrics of a recorded episode, J over the whole episode;
-- :func:`run_episodes`: ``num_envs`` seeded episodes on a new native vector env, metrics per episode as arrays.
+- :func:`run_episodes`: ``num_envs`` seeded episodes on a new native vector env, metrics per episode as arrays;
+- :func:`deviation_sums_vec`: one unrecorded episode per sub-env, the summed deviation of each (tuning searches).
 
 A policy has SB3's ``predict(obs, state=None, episode_start=None, deterministic=True)``. A trajectory holds the
 info channels :data:`TRAJ_KEYS` (the reset's, then every step's), ``reward``, ``terminated``, the episode's
@@ -158,6 +159,29 @@ def episode_metrics(traj: dict[str, np.ndarray], omega_ref: float | None = None,
     return out
 
 
+def deviation_sums_vec(venv, policy, seeds: list[int]) -> tuple[np.ndarray, np.ndarray, int]:
+    """One episode per sub-env of a vector env (``len(seeds) == num_envs``, all stepped together, nothing
+    recorded): per row the sum over the episode's ticks of the reward's deviation term |w_b - w_ref| / w_ref
+    (``-info["reward_deviation"]``, summed tick by tick in order), whether it failed (terminated: its sum
+    stops there), and the horizon in ticks. Sum / ticks is the env's rectangle-rule J; for tuning searches
+    over many rows, where :func:`run_episodes_vec`'s per-row recording would dominate."""
+    n = venv.num_envs
+    if len(seeds) != n:
+        raise ValueError(f"deviation_sums_vec: {len(seeds)} seeds for {n} sub-envs")
+    n_ticks = _n_ticks(venv)
+    obs, _ = venv.reset(seed=[int(s) for s in seeds])
+    total = np.zeros(n)
+    failed = np.zeros(n, dtype=bool)
+    first = np.ones(n, dtype=bool)
+    for _ in range(n_ticks):
+        action, _ = policy.predict(obs, episode_start=first)
+        first = np.zeros(n, dtype=bool)
+        obs, _, term, _, info = venv.step(np.asarray(action).reshape(n, -1))
+        total += np.where(failed, 0.0, -info["reward_deviation"])
+        failed |= term
+    return total, failed, n_ticks
+
+
 def run_episodes(policy, env_id: str = "DrillString-v0", num_envs: int = 1, seed: int = 0,
                  env_kwargs: dict[str, Any] | None = None, make_policy=None) -> dict[str, np.ndarray]:
     """Run ``num_envs`` episodes at once on the env's native vector env (reset seeds ``seed, seed + 1, ...``,
@@ -191,4 +215,4 @@ def run_episodes(policy, env_id: str = "DrillString-v0", num_envs: int = 1, seed
     return out
 
 
-__all__ = ["TRAJ_KEYS", "episode_metrics", "run_episode", "run_episodes", "run_episodes_vec"]
+__all__ = ["TRAJ_KEYS", "episode_metrics", "run_episode", "run_episodes", "run_episodes_vec", "deviation_sums_vec"]

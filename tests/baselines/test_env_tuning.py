@@ -68,6 +68,10 @@ def test_registry_uses_the_env_stage_only_where_the_env_has_noise_or_delay(tmp_p
     pol = make_baseline("pi-tuned", rig, grid=SMALL)
     assert isinstance(pol.tuning, et.EnvTunedGains) and (pol.kp, pol.ki) == (pol.tuning.kp, pol.tuning.ki)
     assert "through the env, mean of 3 noise seeds" in describe("pi-tuned", pol)
+    dyn = make_baseline("dynwob-tuned", rig, grid=Grid(SMALL.kp, SMALL.ki, Axis(0.0, 2.0, 2, "kw_kns"))).tuning
+    env_seen = dyn.settings["env"]
+    assert dyn.dynamic and env_seen["sensor_noise"] == 0.01 and env_seen["sensor_delay_ticks"] == 2
+    assert dyn.kernel["settings"]["actuators"]["wob_lag_s"] == 1.0  # the kernel stage saw the rig's lags
     v0 = gym.make("DrillString-v0", t_end=2.0, wob_kn=140.0)
     assert not et.needs_env_stage(v0.unwrapped.config)
     assert isinstance(make_baseline("pi-tuned", v0, grid=SMALL).tuning, TunedGains)

@@ -120,10 +120,7 @@ def test_tuned_policies_use_the_nominal_scenario_and_the_envs_law(tmp_path, monk
     rig = gym.make("DrillStringRig-v0", wob_kn=130.0, rpm=90.0, t_end=10.0)
     r = tuned_dynwob(rig, grid=Grid(grid.kp, grid.ki, Axis(0.0, 2.0, 2, "kw_kns"))).tuning
     assert not r.from_cache and r.key != dyn.tuning.key
-    # the kernel search sees the rig's actuators; the stage through the env (baselines/env_tuning.py) also its
-    # sensor noise and delay
-    assert r.settings["env"]["sensor_noise"] == 0.01 and r.settings["env"]["sensor_delay_ticks"] == 2
-    act = r.kernel["settings"]["actuators"]
+    act = r.settings["actuators"]
     assert (act["torque_lag_s"], act["wob_lag_s"], act["wob_slew_kn_s"]) == (0.08, 1.0, 10.0)
     assert act["wob_max_kn"] == pytest.approx(1.2 * 130.0)
 
