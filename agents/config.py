@@ -17,7 +17,10 @@ import yaml
 from drill_env import ENV_ID
 from drill_env.cli import CLIError
 
-ALGOS = ("sac", "ppo")
+#: The SB3 learners of train.py: SAC, PPO (stable-baselines3), RecurrentPPO ("rppo") and TQC (sb3-contrib).
+ALGOS = ("sac", "ppo", "rppo", "tqc")
+#: On-policy learners (whole rollouts of n_steps x n_envs; no replay buffer, no warm-up).
+ON_POLICY = ("ppo", "rppo")
 #: Keys a per-env-id section of a hyperparameter YAML may hold besides ``hyperparameters``.
 CONFIG_KEYS = (
     "n_timesteps",

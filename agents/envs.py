@@ -12,7 +12,9 @@ from drill_env import ENV_ID
 from drill_env.cli import CLIError
 
 #: Env kwargs that define the *scenario* (set by the evaluation) rather than the agent's interface.
-SCENARIO_KWARGS = ("wob_kn", "rpm", "initial_rpm", "t_end", "randomize", "render_mode")
+SCENARIO_KWARGS = ("wob_kn", "rpm", "initial_rpm", "t_end", "randomize", "initial_mix", "render_mode")
+#: Env kwargs of the training distribution only: the evaluation env drops them (the paper's start, no draws).
+TRAINING_ONLY_KWARGS = ("randomize", "initial_mix")
 #: Keys of the evaluation env that the paper scenario fixes (section 4.1), whatever the training env used.
 PAPER_SCENARIO = {"wob_kn": 120.0, "rpm": 100.0, "initial_rpm": 70.0, "t_end": 100.0}
 

@@ -296,6 +296,10 @@ def sniff_algo(model_path: Path) -> str:
     except Exception:  # noqa: BLE001
         raise CLIError(f"{model_path}: not a saved SB3 model (unreadable zip or missing 'data')") from None
     qual = str(data.get("policy_class", {}).get(":serialized:", "")) + json.dumps(data.get("policy_class", ""))
+    if "RecurrentActorCriticPolicy" in qual or "Lstm" in qual:
+        return "rppo"
+    if "TQCPolicy" in qual:
+        return "tqc"
     if "SACPolicy" in qual or "sac" in json.dumps(data.get("policy_class", "")).lower():
         return "sac"
     if "ActorCriticPolicy" in qual or "n_steps" in data:

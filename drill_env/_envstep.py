@@ -36,6 +36,8 @@ from numba import prange
 
 from ._jit import jit
 from .kernel import (
+    C_KI,
+    C_KP,
     C_TORQUE_CMD,
     C_WOB_CMD,
     N_CTRL,
@@ -70,8 +72,11 @@ COL_EPISODE = COL_LAW + N_LAW  # the episode's parameters, EP_* below
     EP_WOB_PENALTY,
     EP_NOISE_KEY,  # key of the episode's sensor-noise stream (an integer below 2**52)
     EP_LAST_TABLE_SPEED,  # table speed as measured at the previous tick, rad/s (for the acceleration)
-) = range(8)
-N_EPISODE = 8
+    EP_TORQUE_HOLD,  # N m: the torque that holds w_ref at the nominal friction (action_mode "centred_torque")
+    EP_SETPOINT_FRAC,  # speed set-point offset at action +-1, fraction of w_ref (action_mode "speed_setpoint")
+    EP_SETPOINT_ANGLE,  # rad: the integral of the set-point offset so far (action_mode "speed_setpoint")
+) = range(11)
+N_EPISODE = 11
 COL_INFO = COL_EPISODE + N_EPISODE  # info channels: the kernel outputs, then INFO_* below
 (
     INFO_BIT_RPM,
@@ -110,8 +115,11 @@ N_STRING = 4
     SET_N_SUB,  # kernel steps per tick
     SET_NOISE,  # relative standard deviation of the sensor noise (0: exact readings)
     SET_DELAY,  # measurement delay, ticks
-) = range(10)
-SET_OBS_BOUNDS = 10
+    SET_ACTION_MODE,  # what action[0] commands: ACTION_TORQUE, ACTION_CENTRED_TORQUE, ACTION_SPEED_SETPOINT
+) = range(11)
+SET_OBS_BOUNDS = 11
+#: ``SET_ACTION_MODE`` values (the env's ``action_mode``: see :data:`drill_env.env_config.ACTION_MODES`)
+ACTION_TORQUE, ACTION_CENTRED_TORQUE, ACTION_SPEED_SETPOINT = 0, 1, 2
 
 # --------------------------------------------------------------------------------------------------
 # observation (documented in DrillStringEnv's docstring; plain-numpy statement in env_reference): the layout
@@ -240,6 +248,26 @@ def _observe(b, systems, flags, string, settings, sensor_log, obs, fresh):
             j += 1
 
 
+@jit(inline="always")
+def _mode_torque(mode, a0, ep, c, dt_ctrl):
+    """The held torque command (feed-forward) of the opt-in action modes, for the clipped action a0.
+
+    centred torque: T = clip(T_0 + a0 max(T_0, T_max - T_0), 0, T_max) (a0 = 0: T_0, the whole range
+    reachable). Speed set-point: the set point w_sp = w_ref (1 + f a0) enters the drive's PI of eq. (3)
+    (the kernel's K_p, K_i columns, reference angle w_ref t) as the feed-forward K_p (w_sp - w_ref) +
+    K_i (D + (w_sp - w_ref) dt / 2), D the integral of w_sp - w_ref up to this tick (the tick's midpoint
+    value of the set-point's angle); D advances by (w_sp - w_ref) dt.
+    """
+    if mode == ACTION_CENTRED_TORQUE:
+        t0 = ep[EP_TORQUE_HOLD]
+        tmax = ep[EP_TORQUE_MAX]
+        return min(max(t0 + a0 * max(t0, tmax - t0), 0.0), tmax)
+    dw = ep[EP_SETPOINT_FRAC] * a0 * ep[EP_OMEGA_REF]
+    d = ep[EP_SETPOINT_ANGLE]
+    ep[EP_SETPOINT_ANGLE] = d + dw * dt_ctrl
+    return c[C_KP] * dw + c[C_KI] * (d + 0.5 * dw * dt_ctrl)
+
+
 @jit(_nrt=False)
 def _tick_range(lo, hi, systems, flags, string, settings, sensor_log, obs, work, rec):
     nd = string.shape[1]
@@ -260,7 +288,11 @@ def _tick_range(lo, hi, systems, flags, string, settings, sensor_log, obs, work,
         out = systems[b, COL_INFO:COL_INFO + N_INFO]
         a0 = min(max(systems[b, COL_ACTION], -1.0), 1.0)
         a1 = min(max(systems[b, COL_ACTION + 1], -1.0), 1.0)
-        c[C_TORQUE_CMD] = 0.5 * (a0 + 1.0) * ep[EP_TORQUE_MAX]
+        mode = settings[SET_ACTION_MODE]
+        if mode == ACTION_TORQUE:
+            c[C_TORQUE_CMD] = 0.5 * (a0 + 1.0) * ep[EP_TORQUE_MAX]
+        else:
+            c[C_TORQUE_CMD] = _mode_torque(mode, a0, ep, c, settings[SET_CONTROL_DT])
         c[C_WOB_CMD] = ep[EP_WOB_REF] * (1.0 + ep[EP_WOB_FRAC] * a1)
         y = systems[b, COL_STATE:]
         n_reverse, n_overspeed = 0, 0

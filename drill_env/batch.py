@@ -15,7 +15,7 @@ import numpy as np
 from . import _envstep as envstep
 from . import kernel
 from . import simulate as _sim
-from .env_config import EnvConfig, Episode
+from .env_config import EnvConfig, Episode, hold_torque
 from .fe import assemble
 from .params import BitRockLaw, Controller, DrillString, Scenario
 
@@ -62,6 +62,8 @@ class SystemBatch:
         s[envstep.SET_N_SUB] = cfg.n_sub
         s[envstep.SET_NOISE] = cfg.sensor_noise
         s[envstep.SET_DELAY] = cfg.sensor_delay_ticks
+        s[envstep.SET_ACTION_MODE] = {"torque": envstep.ACTION_TORQUE, "centred_torque": envstep.ACTION_CENTRED_TORQUE,
+                                      "speed_setpoint": envstep.ACTION_SPEED_SETPOINT}[cfg.action_mode]
         s[envstep.SET_OBS_BOUNDS:envstep.SET_OBS_BOUNDS + lo.size] = lo
         s[envstep.SET_OBS_BOUNDS + lo.size:] = hi
         self.settings = s
@@ -120,9 +122,25 @@ class SystemBatch:
         self.status[b] = kernel.STATUS_OK
         self.ticks[b] = 0.0
         tmax = cfg.torque_max_knm * 1e3
-        controller = Controller(kp=0.0, ki=0.0, torque_cmd=0.0, torque_min=0.0, torque_max=tmax)
+        if cfg.action_mode == "speed_setpoint":  # the drive's own speed loop: the PI of eq. (3), Table 3 gains
+            from .startup import SPEED_LOOP_KI, SPEED_LOOP_KP
+
+            kp, ki = SPEED_LOOP_KP, SPEED_LOOP_KI
+        else:
+            kp, ki = 0.0, 0.0
+        controller = Controller(kp=kp, ki=ki, torque_cmd=0.0, torque_min=0.0, torque_max=tmax)
         self.ctrl[b] = _sim.ctrl_row(sc, controller, episode.actuators)
         self.law[b] = _sim.law_row(episode.law, sc.wob_kn, dynamic_wob=False)
+        # the centred torque's T_0: nominal friction (what the drive knows), not the episode's random draw
+        t_hold = 0.0
+        if cfg.action_mode == "centred_torque":
+            t_hold = hold_torque(sc.wob_kn, sc.rpm, cfg.friction_source, cfg.friction_factors)
+        if episode.start == "steady":  # rigid rotation at w_ref (initial_rpm = rpm), twisted to carry the bit
+            law = episode.law  # torque of this episode's (drawn) friction: a true steady state
+            t_bit = hold_torque(sc.wob_kn, sc.rpm, cfg.friction_source, (law.scale_a1, law.scale_a2, law.scale_beta))
+            nd = self.sp.n_dof
+            self.state[b, 1:nd] = -np.cumsum(t_bit / self.sp.k_el)
+            self.state[b, kernel.i_torque_applied(nd)] = t_bit
         self.startups[b] = None
         if cfg.startup == "off_bottom":
             from .startup import off_bottom_cached
@@ -142,6 +160,9 @@ class SystemBatch:
         ep[envstep.EP_WOB_PENALTY] = cfg.wob_penalty
         ep[envstep.EP_NOISE_KEY] = float(episode.noise_key)
         ep[envstep.EP_LAST_TABLE_SPEED] = 0.0
+        ep[envstep.EP_TORQUE_HOLD] = t_hold
+        ep[envstep.EP_SETPOINT_FRAC] = cfg.setpoint_frac
+        ep[envstep.EP_SETPOINT_ANGLE] = 0.0
         self.reward[b] = 0.0
         self.terminated[b] = False
         self.truncated[b] = False

@@ -190,7 +190,8 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
                    torque_lag_s=0.0, torque_slew_knm_s=inf, wob_lag_s=0.0, wob_slew_kn_s=inf,
                    sensor_noise=0.0, sensor_delay_ticks=None, sensor_delay_s=None,
                    friction_factors=(1.0, 1.0, 1.0), string_length_m=3000.0, startup="on_bottom",
-                   anti_reverse=False, render_mode=None)
+                   anti_reverse=False, action_mode="torque", setpoint_frac=0.5, initial_mix=None,
+                   render_mode=None)
     ```
 
     | Argument             | Meaning                                            | Allowed    | v0   | Rig-v0 |
@@ -217,7 +218,30 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
     | `string_length_m`    | drillstring length L, m (Table 1: 3000)            | [1000, 1e4]| 3000 | 3000   |
     | `startup`            | "on_bottom" (section 4.1) or "off_bottom" (above)  |            | on   | on     |
     | `anti_reverse`       | the drive holds the table at 0 rpm (below)         | bool       | off  | off; v1: on |
+    | `action_mode`        | what action 0 commands (below)                     | see below  | torque | torque |
+    | `setpoint_frac`      | speed set-point offset at action +-1, x w_ref      | (0, 1]     | 0.5  | 0.5    |
+    | `initial_mix`        | fractions of initial states drawn at reset (below) |            | None | None   |
     | `randomize`          | domain randomization (below)                       |            | None | below  |
+
+    * `action_mode` (opt-in; action 1 is the WOB offset in every mode):
+      - "torque" (default, the mission's interface): the table above, T_cmd = (a0 + 1) T_max / 2.
+      - "centred_torque": T_cmd = clip(T_0 + a0 max(T_0, T_max - T_0), 0, T_max), so action 0 is T_0, the
+        torque that holds w_ref at the nominal friction (:func:`drill_env.env_config.hold_torque`: in rigid
+        rotation the string's damping does no work, so T_0 is the bit torque of eq. (2) at w_ref with eq. (6)
+        (or Table 2) at WOB_ref and the nominal `friction_factors`), and the whole 0..T_max is reachable.
+      - "speed_setpoint": action 0 sets the set point w_sp = w_ref (1 + `setpoint_frac` a0) of the top
+        drive's own speed loop, the continuous PI of eq. (3) in the kernel (K_p = 675 N m s, K_i = 175 N m:
+        Table 3 at 120 kN, the off-bottom start-up's loop), torque within 0..T_max. The set point's angle
+        (the integral of w_sp - w_ref) advances per tick and enters the loop as the feed-forward
+        K_p (w_sp - w_ref) + K_i (D + (w_sp - w_ref) dt / 2), D its value at the tick's start: action 0
+        throughout is exactly the paper's continuous PI (Table 3, 120 kN gains).
+    * `initial_mix` (opt-in): None (the paper's start) or {"sliding": p1, "stuck": p2, "steady": p3},
+      fractions summing to 1: at every reset one uniform, drawn after all other draws, picks "sliding" (the
+      paper's start: free rotation at `initial_rpm`, the bit slipping), "stuck" (string at rest, untwisted,
+      the bit held) or "steady" (rigid rotation at w_ref with the twist u_0 - u_i that carries the bit torque of eq. (2)
+      at w_ref in every element, the applied torque equal to it: the steady state of the episode's own,
+      possibly randomized, friction). J and the reward count from the first step as for the paper's start,
+      so the mean reward is still -J; the reset `info` adds `initial_state`. Not with `startup="off_bottom"`.
 
     * `anti_reverse`: the top drive's anti-reverse. When the string would unwind the table backwards, the
       drive holds it at 0 rpm with the torque that takes, up to its rating `torque_max_knm`; it lets go when
@@ -301,6 +325,9 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
         string_length_m: float = 3000.0,
         startup: str = "on_bottom",
         anti_reverse: bool = False,
+        action_mode: str = "torque",
+        setpoint_frac: float = 0.5,
+        initial_mix: dict | None = None,
         render_mode: str | None = None,
     ):
         if render_mode is not None and render_mode not in self.metadata["render_modes"]:
@@ -320,7 +347,8 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
                         sensor_noise=sensor_noise, sensor_delay_ticks=sensor_delay_ticks,
                         sensor_delay_s=sensor_delay_s, friction_factors=friction_factors,
                         string_length_m=string_length_m, startup=startup,
-                        anti_reverse=anti_reverse)
+                        anti_reverse=anti_reverse, action_mode=action_mode, setpoint_frac=setpoint_frac,
+                        initial_mix=initial_mix)
         self.config = cfg
         self.render_mode = render_mode
         self._batch = SystemBatch(cfg, 1, cfg.n_ticks)
@@ -394,6 +422,8 @@ class DrillStringEnv(gym.Env[np.ndarray, np.ndarray]):
             self.render()
         info = self._info()
         info.update(episode.info(self.config))
+        if cfg.initial_mix is not None:
+            info["initial_state"] = episode.start
         if self._batch.startups[0] is not None:
             info.update(self._batch.startups[0].info)
         return self._batch.obs[0].copy(), info

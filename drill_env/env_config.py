@@ -25,6 +25,15 @@ OBS_MODES = ("surface", "full")
 FRICTION_SOURCES = ("eq6", "table2")
 RANDOMIZE_KEYS = ("wob_kn", "rpm", "initial_rpm", "friction_scale", "actuator_scale")
 OPTION_KEYS = ("wob_kn", "rpm", "initial_rpm", "randomize")
+#: What action[0] commands (the env's ``action_mode``): "torque" -- the table torque, 0 at -1 and T_max at
+#: +1 (the default, the mission's interface); "centred_torque" -- the table torque centred on T_0, the torque
+#: that holds w_ref at the nominal friction (:func:`hold_torque`); "speed_setpoint" -- the set point of the
+#: top drive's own PI speed loop (Table 3 gains). action[1] is the WOB offset in every mode.
+ACTION_MODES = ("torque", "centred_torque", "speed_setpoint")
+#: The initial states of ``initial_mix`` (fractions drawn at reset): "sliding" -- the paper's start (free
+#: rotation at the initial rpm, the bit slipping on the rock); "stuck" -- the string at rest, untwisted, the bit
+#: held; "steady" -- rigid rotation at w_ref under the twist that carries T_0, the table torque at T_0.
+INITIAL_STATES = ("sliding", "stuck", "steady")
 _RANGED = ("wob_kn", "rpm", "initial_rpm")  # settings that randomize draws as (low, high)
 _SCALES = ("friction_scale", "actuator_scale")  # settings that randomize draws as factors in [1 - x, 1 + x]
 
@@ -86,6 +95,42 @@ def _normalize_randomize(r: Any) -> dict[str, Any] | None:
     return out or None
 
 
+def _normalize_mix(mix: Any) -> dict[str, float] | None:
+    """``initial_mix`` as {state: fraction} summing to 1 (None: the paper's start only)."""
+    if mix is None:
+        return None
+    if not isinstance(mix, Mapping) or not mix:
+        raise ValueError(f"initial_mix must be None or a dict of fractions with keys in {INITIAL_STATES}, got {mix!r}")
+    out = {}
+    for key, val in mix.items():
+        if key not in INITIAL_STATES:
+            raise ValueError(f"initial_mix has unknown key {key!r}; allowed: {', '.join(INITIAL_STATES)}")
+        if isinstance(val, bool) or not isinstance(val, numbers.Real) or not (0.0 <= val <= 1.0):
+            raise ValueError(f"initial_mix[{key!r}] = {val!r} is out of range; allowed: [0, 1]")
+        out[key] = float(val)
+    total = sum(out.values())
+    if not math.isclose(total, 1.0, abs_tol=1e-6):
+        raise ValueError(f"initial_mix fractions sum to {total:g}; allowed: they sum to 1")
+    return {k: out.get(k, 0.0) for k in INITIAL_STATES}
+
+
+def hold_torque(wob_kn: float, rpm: float, friction_source: str = "eq6",
+                friction_factors: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> float:
+    """T_0, N m: the table torque that holds the whole string at w_ref = ``rpm`` under WOB_ref = ``wob_kn``.
+
+    In rigid rotation at w_ref the string's damping D = alpha K (eq. 1) acts on no twist rate and the model
+    has no other viscous term, so the table torque equals the bit torque of eq. (2) while slipping:
+    T_0 = [a1 + (a2 - a1) exp(-beta w_ref)] WOB_ref, with (a1, a2, beta) of eq. (6) at WOB_ref (or Table 2
+    with ``friction_source="table2"``) times the nominal ``friction_factors`` (not an episode's random draw).
+    """
+    from .params import RAD_S_TO_RPM
+
+    law = BitRockLaw(source=friction_source, scale_a1=friction_factors[0], scale_a2=friction_factors[1],
+                     scale_beta=friction_factors[2])
+    a1, a2, beta = law.coefficients(wob_kn, dynamic_wob=False)
+    return float((a1 + (a2 - a1) * math.exp(-beta * rpm / RAD_S_TO_RPM)) * wob_kn * 1e3)
+
+
 @dataclass(frozen=True)
 class EnvConfig:
     """Validated settings of ``DrillString-v0`` (the env kwargs; see :class:`drill_env.env.DrillStringEnv`).
@@ -119,6 +164,9 @@ class EnvConfig:
     string_length_m: float = 3000.0
     startup: str = "on_bottom"
     anti_reverse: bool = False
+    action_mode: str = "torque"
+    setpoint_frac: float = 0.5
+    initial_mix: dict | None = None
 
     def __post_init__(self) -> None:
         def put(name, value):
@@ -193,6 +241,14 @@ class EnvConfig:
         from .startup import check_startup
 
         check_startup(self.startup)
+        if not isinstance(self.action_mode, str) or self.action_mode not in ACTION_MODES:
+            raise ValueError(f"action_mode = {self.action_mode!r} is not allowed; allowed: "
+                             f"{', '.join(repr(m) for m in ACTION_MODES)}")
+        put("setpoint_frac", _check("setpoint_frac", "setpoint_frac", self.setpoint_frac))
+        put("initial_mix", _normalize_mix(self.initial_mix))
+        if self.initial_mix is not None and self.startup != "on_bottom":
+            raise ValueError("initial_mix needs startup = 'on_bottom' (the off-bottom procedure sets the initial "
+                             "state itself)")
 
     @property
     def n_ticks(self) -> int:
@@ -249,6 +305,7 @@ class Episode:
     law: BitRockLaw
     actuators: Actuators
     noise_key: int = 0
+    start: str = "sliding"  #: the initial state (:data:`INITIAL_STATES`; "sliding" is the paper's start)
 
     def info(self, cfg: EnvConfig) -> dict[str, float]:
         """The reset-info entries (:data:`RESET_INFO_NAMES`) of this episode under ``cfg``."""
@@ -266,7 +323,7 @@ def draw_system(cfg: EnvConfig, rng: np.random.Generator) -> Episode:
     Uniform draws: WOB_ref, omega_ref, initial rpm (``randomize`` pairs); the friction scale factors of
     a1, a2, beta in [1 - x, 1 + x] (``friction_scale`` x; times the nominal ``friction_factors``); the scale
     factors of the torque and WOB lags (``actuator_scale``); then, with ``sensor_noise`` > 0, the integer key
-    of the noise stream.
+    of the noise stream; then, with ``initial_mix``, one uniform that picks the initial state.
     """
     r = cfg.randomize or {}
     vals = {key: float(rng.uniform(*r[key])) if key in r else getattr(cfg, key) for key in _RANGED}
@@ -280,12 +337,23 @@ def draw_system(cfg: EnvConfig, rng: np.random.Generator) -> Episode:
         f_tq, f_wob = (float(v) for v in rng.uniform(1.0 - xa, 1.0 + xa, size=2))
         act = replace(act, torque_lag_s=act.torque_lag_s * f_tq, wob_lag_s=act.wob_lag_s * f_wob)
     key = int(rng.integers(0, _NOISE_KEY_END)) if cfg.sensor_noise > 0.0 else 0
+    start = "sliding"
+    if cfg.initial_mix is not None:  # drawn last: the draws above are those of an env without the mixture
+        u = float(rng.uniform())
+        acc = 0.0
+        for name in INITIAL_STATES:
+            acc += cfg.initial_mix[name]
+            if cfg.initial_mix[name] > 0.0:
+                start = name
+                if u < acc:
+                    break
     # off bottom the string starts at rest (the initial rpm is drawn all the same: the draw order holds)
     initial_rpm = 0.0 if cfg.startup == "off_bottom" else vals["initial_rpm"]
+    initial_rpm = {"sliding": initial_rpm, "stuck": 0.0, "steady": vals["rpm"]}[start]
     scenario = Scenario(wob_kn=vals["wob_kn"], rpm=vals["rpm"], initial_rpm=initial_rpm, t_end=cfg.t_end)
     law = BitRockLaw(source=cfg.friction_source, scale_a1=s1, scale_a2=s2, scale_beta=s3)
-    return Episode(scenario, law, act, key)
+    return Episode(scenario, law, act, key, start)
 
 
-__all__ = ["EnvConfig", "Episode", "draw_system", "RESET_INFO_NAMES", "FRICTION_SOURCES", "OBS_MODES",
-           "RANDOMIZE_KEYS", "OPTION_KEYS"]
+__all__ = ["EnvConfig", "Episode", "draw_system", "hold_torque", "RESET_INFO_NAMES", "FRICTION_SOURCES",
+           "OBS_MODES", "RANDOMIZE_KEYS", "OPTION_KEYS", "ACTION_MODES", "INITIAL_STATES"]

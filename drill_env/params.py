@@ -104,6 +104,7 @@ LIMITS: dict[str, Limit] = {
     "control_dt": Limit(1e-3, 1.0, "s"),
     "torque_max_knm": Limit(0.0, 200.0, "kN m", lo_open=True),
     "wob_offset_frac": Limit(0.0, 0.5),
+    "setpoint_frac": Limit(0.0, 1.0, lo_open=True),  # env action_mode "speed_setpoint": offset at +-1, x w_ref
     "penalty": Limit(0.0, 1e3),
     "friction_scale": Limit(0.0, 0.5),
     "kp": Limit(0.0, 1e6, "N m s"),

@@ -6,7 +6,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any
 
-from agents.envs import PAPER_SCENARIO, make_env, make_kwargs
+from agents.envs import PAPER_SCENARIO, TRAINING_ONLY_KWARGS, make_env, make_kwargs
 from agents.rundir import first_line as _first_line
 from agents.sb3.hyperparams import normalize_kwargs
 from drill_env.cli import CLIError
@@ -108,8 +108,9 @@ def make_eval_env(cfg: dict[str, Any]):
 
 def eval_env_kwargs(cfg: dict[str, Any]) -> dict[str, Any]:
     """The env kwargs of a run's evaluations: the training env's interface on the paper scenario
-    (:data:`PAPER_SCENARIO`, no randomization), overridden by the config's ``eval_env_kwargs``."""
-    interface = {k: v for k, v in cfg["env_kwargs"].items() if k != "randomize"}
+    (:data:`PAPER_SCENARIO`, no randomization, the paper's initial state), overridden by the config's
+    ``eval_env_kwargs``."""
+    interface = {k: v for k, v in cfg["env_kwargs"].items() if k not in TRAINING_ONLY_KWARGS}
     return {**interface, **PAPER_SCENARIO, **(cfg.get("eval_env_kwargs") or {})}
 
 

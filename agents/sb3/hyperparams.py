@@ -20,6 +20,10 @@ def algo_class(algo: str):
     """The SB3 class of ``algo`` (one of :data:`ALGOS`)."""
     from stable_baselines3 import PPO, SAC
 
+    if algo in ("rppo", "tqc"):
+        from sb3_contrib import TQC, RecurrentPPO
+
+        return {"rppo": RecurrentPPO, "tqc": TQC}[algo]
     return {"sac": SAC, "ppo": PPO}[algo]
 
 
@@ -162,6 +166,11 @@ HYPERPARAMETER_CHECKS: dict[str, dict[str, tuple[Any, str]]] = {
         "normalize_advantage": ((lambda v: isinstance(v, bool)), "true or false"),
     },
 }
+HYPERPARAMETER_CHECKS["rppo"] = HYPERPARAMETER_CHECKS["ppo"]
+HYPERPARAMETER_CHECKS["tqc"] = {
+    **HYPERPARAMETER_CHECKS["sac"],
+    "top_quantiles_to_drop_per_net": _int_at_least(0),
+}
 
 
 def check_hyperparameters(algo: str, hp: dict[str, Any], n_envs: int) -> None:
@@ -174,12 +183,12 @@ def check_hyperparameters(algo: str, hp: dict[str, Any], n_envs: int) -> None:
             ok, allowed = checks[key]
             if not ok(value):
                 raise CLIError(f"hyperparameter {key} = {value!r} is out of range for {algo}; allowed: {allowed}")
-    if algo == "ppo":
+    if algo in ("ppo", "rppo"):
         rollout = int(hp.get("n_steps", 2048)) * n_envs
         if rollout < 2:
             raise CLIError(f"hyperparameters for ppo: n_steps x n_envs = {rollout}; allowed: >= 2 (a rollout "
                            f"needs two samples to normalize advantages)")
-    if algo == "sac":
+    if algo in ("sac", "tqc"):
         buf = int(hp.get("buffer_size", 1_000_000))
         if buf < n_envs:
             raise CLIError(f"hyperparameter buffer_size = {buf} is out of range for sac with {n_envs} envs; "

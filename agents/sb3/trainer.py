@@ -45,6 +45,7 @@ from pathlib import Path
 from typing import Any
 
 from agents.config import (
+    ON_POLICY,
     check_seed,
     write_config,
 )
@@ -90,11 +91,11 @@ def build_envs(cfg: dict[str, Any], run: RunPaths, ckpt: Checkpoint | None):
 def _algo(cfg: dict[str, Any]):
     Algo = algo_class(cfg["algo"])
     if cfg.get("warmup"):
-        if cfg["algo"] != "sac":
-            raise CLIError(f"warmup is implemented for sac only, not {cfg['algo']}")
-        from agents.sb3.warmup import PIWarmupSAC
+        if cfg["algo"] not in ("sac", "tqc"):
+            raise CLIError(f"warmup is implemented for sac and tqc only, not {cfg['algo']}")
+        from agents.sb3.warmup import with_pi_warmup
 
-        Algo = PIWarmupSAC
+        Algo = with_pi_warmup(Algo)
     return Algo
 
 
@@ -214,7 +215,7 @@ def budget_notes(cfg: dict[str, Any], start: int) -> tuple[int, list[str]]:
     SB3 runs whole rollouts (PPO: n_steps x n_envs) or whole vector steps (SAC: train_freq x n_envs)."""
     total, n_envs, hp, algo = int(cfg["n_timesteps"]), int(cfg["n_envs"]), cfg.get("hyperparameters") or {}, cfg["algo"]
     notes = []
-    if algo == "ppo":
+    if algo in ON_POLICY:
         chunk = int(hp.get("n_steps", 2048)) * n_envs
         what = f"rollouts of n_steps x n_envs = {chunk} steps"
     else:
@@ -224,7 +225,7 @@ def budget_notes(cfg: dict[str, Any], start: int) -> tuple[int, list[str]]:
     real = start + math.ceil((total - start) / chunk) * chunk if total > start else start
     if real != total:
         notes.append(f"note: {algo.upper()} collects {what}: n_timesteps {total} runs to {real} steps")
-    if algo == "sac":
+    if algo in ("sac", "tqc"):
         ls = int(hp.get("learning_starts", 100))
         if real <= ls:
             notes.append(f"warning: n_timesteps {total} <= learning_starts {ls}: SAC only collects warm-up data and "

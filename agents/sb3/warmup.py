@@ -69,8 +69,9 @@ class PIWarmup:
         return np.clip(out, -1.0, 1.0)
 
 
-class PIWarmupSAC(SAC):
-    """SAC whose warm-up actions come from :class:`PIWarmup` (set ``warmup`` after construction)."""
+class PIWarmupMixin:
+    """An off-policy SB3 learner (SAC, TQC) whose warm-up actions come from :class:`PIWarmup` (set ``warmup``
+    after construction)."""
 
     warmup: PIWarmup | None = None
 
@@ -83,3 +84,14 @@ class PIWarmupSAC(SAC):
             action = self.warmup.act(raw)
             return action, action  # Box(-1, 1): the buffer action is the action
         return super()._sample_action(learning_starts, action_noise, n_envs)
+
+
+class PIWarmupSAC(PIWarmupMixin, SAC):
+    """SAC with the PI warm-up (:class:`PIWarmupMixin`); the saved model is a plain SAC model."""
+
+
+def with_pi_warmup(algo_cls):
+    """The class of ``algo_cls`` (SAC or TQC) acting with the PI warm-up; PIWarmupSAC for SAC."""
+    if algo_cls is SAC:
+        return PIWarmupSAC
+    return type(f"PIWarmup{algo_cls.__name__}", (PIWarmupMixin, algo_cls), {"__module__": __name__})
