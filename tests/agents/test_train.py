@@ -26,6 +26,8 @@ TINY_ENV = ["control_dt=0.1", "t_end=2"]
 TINY = {
     "sac": ["learning_starts=50", "batch_size=16", "buffer_size=1000", "policy_kwargs={net_arch: [8]}"],
     "ppo": ["n_steps=32", "batch_size=32", "n_epochs=1", "policy_kwargs={net_arch: [8]}"],
+    "rppo": ["n_steps=32", "batch_size=32", "n_epochs=1", "policy_kwargs={net_arch: [8], lstm_hidden_size: 8}"],
+    "tqc": ["learning_starts=50", "batch_size=16", "buffer_size=1000", "policy_kwargs={net_arch: [8], n_critics: 2}"],
 }
 
 
@@ -54,7 +56,7 @@ def tiny_args(algo: str, run_dir: Path, timesteps: int = 200, extra_env=()) -> l
     ]
 
 
-@pytest.mark.parametrize("algo", ["sac", "ppo"])
+@pytest.mark.parametrize("algo", ["sac", "ppo", "rppo", "tqc"])
 def test_smoke_train_save_reload_evaluate(algo, tmp_path):
     import evaluation.cli as evaluate
 
@@ -73,12 +75,12 @@ def test_smoke_train_save_reload_evaluate(algo, tmp_path):
     cfg = yaml.safe_load((run / "config.yml").read_text())
     assert cfg["algo"] == algo
     assert cfg["env_kwargs"]["control_dt"] == 0.1 and cfg["env_kwargs"]["t_end"] == 2  # CLI over YAML
-    assert cfg["hyperparameters"]["policy_kwargs"] == {"net_arch": [8]}
+    assert cfg["hyperparameters"]["policy_kwargs"]["net_arch"] == [8]
     assert "train.py" in (run / "command.txt").read_text()
     assert list((run / "tb").iterdir()), "no TensorBoard log"
     ck = latest_checkpoint(run / "checkpoints")
     assert ck is not None and ck.steps >= 200 and ck.vecnormalize is not None
-    assert (ck.replay_buffer is not None) == (algo == "sac")
+    assert (ck.replay_buffer is not None) == (algo in ("sac", "tqc"))
 
     agent = load_agent(run)
     assert agent.env_kwargs["control_dt"] == 0.1
@@ -104,9 +106,11 @@ def test_smoke_train_save_reload_evaluate(algo, tmp_path):
     env = DrillStringEnv(**{**agent.env_kwargs, "wob_kn": 120.0, "t_end": 2.0})
     obs, info = env.reset(seed=int(model_row["seed"]))
     e0 = abs(info["omega_bit"] - env.omega_ref) / env.omega_ref
-    r_dev, truncated = [], False
-    while not truncated:
-        obs, _, terminated, truncated, info = env.step(agent.predict(obs, deterministic=True)[0])
+    r_dev, truncated, state, start = [], False, None, np.ones(1, dtype=bool)
+    while not truncated:  # the recurrent agent's LSTM state and episode starts carried as evaluate.py does
+        action, state = agent.predict(obs, state=state, episode_start=start, deterministic=True)
+        start = np.zeros(1, dtype=bool)
+        obs, _, terminated, truncated, info = env.step(action)
         assert not terminated
         r_dev.append(info["reward_deviation"])
     n = len(r_dev)
