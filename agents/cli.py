@@ -22,10 +22,10 @@ from drill_env import ENV_ID
 from drill_env.cli import CLIError, OneLineErrorParser, guarded_main, print_error
 
 PROG = "train.py"
-DESCRIPTION = ("Train SAC or PPO (stable-baselines3) or CMA-ES (direct policy search) on DrillString-v0, in a run "
+DESCRIPTION = ("Train SAC or PPO (stable-baselines3), RecurrentPPO or TQC (sb3-contrib) or CMA-ES (direct policy search) on DrillString-v0, in a run "
                "folder that can be resumed.")
 #: The groups of family-only flags in --help, and which learners they belong to.
-SB3_GROUP, CMAES_GROUP = "SAC / PPO (stable-baselines3)", "CMA-ES (--algo cmaes)"
+SB3_GROUP, CMAES_GROUP = "SAC / PPO / RPPO / TQC (stable-baselines3, sb3-contrib)", "CMA-ES (--algo cmaes)"
 
 
 def _sb3_arguments(g) -> None:
@@ -57,6 +57,15 @@ def _sb3_arguments(g) -> None:
                    help="torch intra-op threads (1 is fastest for these small nets on a shared machine)")
     g.add_argument("--no-progress", action="store_true", help="no progress bar")
     g.add_argument("--verbose", type=int, default=0, choices=(0, 1, 2), help="SB3 log level")
+    g.add_argument("--optimize", type=int, metavar="N_TRIALS",
+                   help="Optuna search (TPE, seed --seed; median pruning) of N_TRIALS trials over the search space of "
+                   "agents/sb3/optimize.py, then confirmation of the best on the full horizon; study and best.yml in "
+                   "--run-dir (the same command resumes it)")
+    g.add_argument("--optimize-timesteps", type=int, default=100_000, metavar="N",
+                   help="env steps of each search trial (the short horizon)")
+    g.add_argument("--confirm-top", type=int, default=3, metavar="K", help="trials confirmed on the full horizon")
+    g.add_argument("--confirm-timesteps", type=int, metavar="N",
+                   help="env steps of each confirmation run (default: the YAML's n_timesteps)")
 
 
 def _cmaes_arguments(g) -> None:

@@ -69,6 +69,7 @@ class PaperEvalCallback(BaseCallback):
         self._layout_done = False
         self.history: dict[str, list] = {"timesteps": [], "results": [], "ep_lengths": [], "J": []}
         self.n_evaluations = 0
+        self.last_metrics: dict[str, float] | None = None
         if self.run.best_json.is_file():
             try:
                 self.best_j = float(json.loads(self.run.best_json.read_text())[self.select_key])
@@ -177,6 +178,7 @@ class PaperEvalCallback(BaseCallback):
         m = self.evaluate()
         returns, lengths = m.pop("returns"), m.pop("lengths")
         self.n_evaluations += 1
+        self.last_metrics = m  # what a watcher reads (train.py --optimize: the pruner)
         for k, v in m.items():
             self.logger.record(f"eval/{k}", v)
         self.logger.record("eval/J_percent", 100.0 * m["J"])
