@@ -22,7 +22,8 @@ from drill_env import ENV_ID
 from drill_env.cli import CLIError, OneLineErrorParser, guarded_main, print_error
 
 PROG = "train.py"
-DESCRIPTION = ("Train SAC or PPO (stable-baselines3), RecurrentPPO or TQC (sb3-contrib) or CMA-ES (direct policy search) on DrillString-v0, in a run "
+DESCRIPTION = ("Train SAC or PPO (stable-baselines3), RecurrentPPO or TQC (sb3-contrib) or CMA-ES (direct policy "
+               "search) on DrillString-v0, in a run "
                "folder that can be resumed.")
 #: The groups of family-only flags in --help, and which learners they belong to.
 SB3_GROUP, CMAES_GROUP = "SAC / PPO / RPPO / TQC (stable-baselines3, sb3-contrib)", "CMA-ES (--algo cmaes)"
