@@ -285,3 +285,63 @@ def test_shipped_policy_reproduces_its_training_J(name, init):
         env = gym.make("DrillString-v0", wob_kn=wob, rpm=100.0, **agent.env_kwargs)
         assert episode_j(env, agent, seed=0) == meta["train_J"][f"{wob:g}kN_100rpm"]
         env.close()
+
+
+def test_train_grid_scenarios_pin_the_node_and_draw_friction_from_the_seed():
+    """train_scenarios: train = the 48 nodes of the protocol's training grid; on v0 the friction factors are
+    drawn from each reset seed (grid_env_kwargs); a batched (WOB, rpm, initial rpm) row equals the single env
+    reset with those options."""
+    from agents.direct.config import DEFAULTS, grid_env_kwargs, scenarios_of
+    from drill_env.protocol import TRAINING_GRID as G
+
+    cfg = {**DEFAULTS, "train_scenarios": "train"}
+    scen = scenarios_of(cfg)
+    assert len(scen) == 48 and set(scen) == {(w, r, i) for w in G.wob_kn for r in G.rpm for i in G.initial_rpm}
+    kw = grid_env_kwargs(cfg, "DrillString-v0")
+    assert kw == {"randomize": {"friction_scale": 0.15}} and grid_env_kwargs(cfg, "DrillStringRig-v0") == {}
+    assert grid_env_kwargs({**cfg, "env_kwargs": {"randomize": None}}, "DrillString-v0") == {"randomize": None}
+    pcfg = PolicyConfig()
+    params = candidates(pcfg, "dynwob", n=1)
+    two = ((100.0, 60.0, 90.0), (160.0, 120.0, 50.0))
+    res = BatchEvaluator(EvalSpec("DrillString-v0", {"t_end": 1.0, **kw}, two, pcfg.to_dict(), {})).evaluate(
+        params, [5, 6])
+    for s, (w, r, i) in enumerate(two):
+        env = gym.make("DrillString-v0", t_end=1.0, **kw)
+        opts = {"wob_kn": w, "rpm": r, "initial_rpm": i}
+        info = env.reset(seed=5 + s, options=opts)[1]
+        assert info["initial_rpm"] == i and info["scale_a1"] != 1.0
+        assert res.J[0, s] == episode_j(env, DirectPolicy(pcfg, params[0]), seed=5 + s, options=opts)
+        env.close()
+
+
+def test_selection_on_selection_seeds_picks_best_policy(tmp_path):
+    """selection: train-grid scores candidates on grid contexts reset from SELECTION_SEEDS; best_policy.json is
+    the lowest selection fitness, and its J there (single env, the same resets) is best.json's."""
+    from drill_env.protocol import SELECTION_SEEDS, TEST_SEEDS
+
+    run = tmp_path / "run"
+    rc = train.main(["--algo", "cmaes", "--run-dir", str(run), "--generations", "2", "--env-kwargs", "t_end=1",
+                     "--params", "popsize=3", "train_scenarios={wob_kn: [120], rpm: [100]}", "selection=train-grid",
+                     "selection_episodes=3", "selection_every=1", "penalties={rop_shortfall: 0}"])
+    assert rc == 0
+    best = json.loads((run / "best.json").read_text())
+    assert best["selection"] == "train-grid" and best["generation"] in (1, 2)
+    pol = json.loads((run / "best_policy.json").read_text())
+    lo, hi = pol["selection_seeds"]
+    assert lo == SELECTION_SEEDS.start and hi == lo + 2 and hi not in TEST_SEEDS
+    agent = load_agent(run)
+    js = []
+    for s in SELECTION_SEEDS.seeds(3):
+        env = gym.make("DrillString-v0", t_end=1.0)
+        js.append(episode_j(env, agent.policy, seed=s, options={"randomize": "train"}))
+        env.close()
+    assert best["selection_J_mean"] == pytest.approx(float(np.mean(js)), rel=1e-12)
+    assert best["selection_fitness"] == pytest.approx(float(np.mean(js)), rel=1e-12)  # no penalty
+
+
+def test_bad_selection_is_one_line(tmp_path, capsys):
+    rc = train.main(["--algo", "cmaes", "--run-dir", str(tmp_path / "r"), *TINY, "selection=v0-test"])
+    assert rc == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["train.py: error: selection = 'v0-test' is not allowed; allowed: train-grid, env-random (or null: "
+                   "the best training fitness)"]

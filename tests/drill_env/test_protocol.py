@@ -32,8 +32,16 @@ FRICTION_DIMS = ("friction_a1", "friction_a2", "friction_beta")
 
 def _randomize(env_id: str, kwargs: dict) -> dict:
     if "randomize" in kwargs:
-        return dict(kwargs["randomize"] or {})
+        r = kwargs["randomize"]
+        return P.grid_randomize() if r == P.TRAIN_RANDOMIZE else dict(r or {})
     return dict(RIG_RANDOMIZE) if env_id == P.RIG_ID else {}
+
+
+def _ranged_dim(spec) -> P.Dim:
+    """A randomized WOB / rpm / initial speed: a choice is a discrete set, a (low, high) pair an interval."""
+    if isinstance(spec, dict):
+        return tuple(float(v) for v in spec["choice"])
+    return P.Interval(*(float(v) for v in spec))
 
 
 def _dims(env_id: str, kwargs: dict, pinned: dict | None = None) -> dict:
@@ -45,7 +53,7 @@ def _dims(env_id: str, kwargs: dict, pinned: dict | None = None) -> dict:
         if key in pinned:
             return tuple(float(v) for v in pinned[key])
         if key in r:
-            return P.Interval(*(float(v) for v in r[key]))
+            return _ranged_dim(r[key])
         return (float(kwargs.get(key, getattr(EnvConfig, key))),)
 
     x = float(r.get("friction_scale", 0.0))
@@ -57,19 +65,28 @@ def _dims(env_id: str, kwargs: dict, pinned: dict | None = None) -> dict:
 
 
 def cmaes_sources(name: str, cfg: dict, env_id: str) -> list[P.TrainingSource]:
-    """CMA-ES: every generation resets the train_scenarios rows (reset options wob_kn, rpm) with
-    agents.direct.trainer.seeds_for; the best is selected on the same rows (its fitness)."""
-    from agents.direct.config import DEFAULTS
+    """CMA-ES: every generation resets the train_scenarios rows (reset options wob_kn, rpm[, initial_rpm]) with
+    agents.direct.trainer.seeds_for; the best is selected on the same rows (its fitness), or with a
+    ``selection`` on the protocol's selection set (selection seeds)."""
+    from agents.direct.config import DEFAULTS, grid_env_kwargs, scenarios_of
     from agents.direct.trainer import seeds_for
 
     cfg = {**copy.deepcopy(DEFAULTS), "seed": 0, **cfg}
-    ts = cfg["train_scenarios"]
-    n = len(ts["wob_kn"]) * len(ts["rpm"])
+    scen = scenarios_of(cfg)
+    n = len(scen)
     first, last = seeds_for(cfg, 0, n), seeds_for(cfg, int(cfg["generations"]) - 1, n)
     span = (min(first + last), max(first + last) + 1)
-    dims = _dims(env_id, cfg["env_kwargs"] or {}, {"wob_kn": ts["wob_kn"], "rpm": ts["rpm"]})
-    return [P.TrainingSource(f"{name} (cmaes)", env_id, dims, (span,), role)
-            for role in ("training", "selection")]
+    pinned = {k: sorted({sc[i] for sc in scen}) for i, k in enumerate(("wob_kn", "rpm", "initial_rpm")[:len(scen[0])])}
+    dims = _dims(env_id, grid_env_kwargs(cfg, env_id), pinned)
+    train = P.TrainingSource(f"{name} (cmaes)", env_id, dims, (span,))
+    if not cfg.get("selection"):  # the best training fitness: selected on the training rows
+        return [train, P.TrainingSource(f"{name} (cmaes)", env_id, dims, (span,), "selection")]
+    from agents.direct.config import selection_scenarios
+
+    opts, seeds = selection_scenarios({**cfg, "env_id": env_id})
+    kw = {**grid_env_kwargs(cfg, env_id), **opts[0]}  # the reset options' randomize replaces the env's
+    return [train, P.TrainingSource(f"{name} (cmaes selection)", env_id, _dims(env_id, kw),
+                                    ((min(seeds), max(seeds) + 1),), "selection")]
 
 
 def sb3_sources(name: str, cfg: dict, env_id: str) -> list[P.TrainingSource]:
@@ -80,7 +97,15 @@ def sb3_sources(name: str, cfg: dict, env_id: str) -> list[P.TrainingSource]:
     seed, kwargs = int(cfg.get("seed", 0)), cfg.get("env_kwargs") or {}
     train = P.TrainingSource(f"{name} (sb3)", env_id, _dims(env_id, kwargs),
                              ((seed, seed + int(cfg["n_envs"])),))
-    ev = eval_env_kwargs({"env_kwargs": kwargs, "eval_env_kwargs": cfg.get("eval_env_kwargs")})
+    ecfg = {"env_id": env_id, "env_kwargs": kwargs, "eval_env_kwargs": cfg.get("eval_env_kwargs"),
+            "selection": cfg.get("selection"), "eval_episodes": cfg.get("eval_episodes", P.SELECTION_EPISODES)}
+    ev = eval_env_kwargs(ecfg)
+    if cfg.get("selection"):  # a protocol selection set: the eval env draws contexts from selection seeds
+        from agents.sb3.envs import selection_seeds
+
+        seeds = selection_seeds(ecfg)
+        return [train, P.TrainingSource(f"{name} (sb3 selection)", env_id, _dims(env_id, ev),
+                                        ((min(seeds), max(seeds) + 1),), "selection")]
     wobs = [*cfg.get("eval_wob_kn", []), ev["wob_kn"]]
     select = P.TrainingSource(f"{name} (sb3 selection)", env_id, _dims(env_id, ev, {"wob_kn": wobs}),
                               ((seed, seed + int(cfg.get("eval_episodes", 1))),), "selection")
@@ -288,3 +313,36 @@ def test_fast_kernel_matches_the_reference_on_the_ood_strings(length):
     fast = simulate(Scenario(t_end=5.0), ctrl, **kw)
     ref = simulate(Scenario(t_end=5.0), ctrl, integrator="reference", **kw)
     assert float(fast["omega_bit"][0, -1]) == pytest.approx(float(ref["omega_bit"][0, -1]), rel=1e-4)
+
+
+def test_the_train_split_has_no_context_leak_while_a_box_over_the_same_ranges_has():
+    """randomize="train" (and CMA-ES train_scenarios: train) draws only grid nodes: no v0-test context; a
+    continuous box over the same ranges covers every one of them; a choice holding v0-test values leaks."""
+    g = P.TRAINING_GRID
+    split = {"algo": "sac", "n_envs": 8, "env_kwargs": {"randomize": P.TRAIN_RANDOMIZE}}
+    assert P.context_leaks(sb3_sources("split-sac", split, P.V0_ID)) == []
+    assert P.context_leaks(sb3_sources("split-sac", {**split, "env_kwargs": {"randomize": P.grid_randomize()}},
+                                       P.V0_ID)) == []
+    assert P.context_leaks(cmaes_sources("split-cmaes", {"algo": "cmaes", "train_scenarios": "train"}, P.V0_ID)) == []
+    box = {"algo": "sac", "n_envs": 8, "env_kwargs": {"randomize": {
+        "wob_kn": [min(g.wob_kn), max(g.wob_kn)], "rpm": [min(g.rpm), max(g.rpm)],
+        "initial_rpm": [min(g.initial_rpm), max(g.initial_rpm)], "friction_scale": g.friction_scale}}}
+    assert len(P.context_leaks(sb3_sources("box-sac", box, P.V0_ID))) == len(P.V0_TEST_CONTEXTS)
+    leaky = {"algo": "sac", "n_envs": 8, "env_kwargs": {"randomize": {
+        **P.grid_randomize(), "wob_kn": {"choice": [100, 110]}, "rpm": {"choice": [70, 80]},
+        "initial_rpm": {"choice": [60, 80]}}}}
+    lines = P.context_leaks(sb3_sources("leaky-choice", leaky, P.V0_ID))
+    assert len(lines) == 2 and all("110 kN, 70 rpm" in s for s in lines), lines  # from 60 and from 80 rpm
+    # selection on the protocol's selection set: grid contexts, selection seeds; on a box it would leak
+    sel = sb3_sources("split-sac", {**split, "selection": "train-grid"}, P.V0_ID)[1]
+    assert sel.role == "selection" and sel.dims["wob_kn"] == g.wob_kn and P.context_leaks([sel]) == []
+    assert all(P.SELECTION_SEEDS.start <= lo < hi <= P.SELECTION_SEEDS.stop for lo, hi in sel.seed_spans)
+    assert len(P.context_leaks(sb3_sources("box-sac", {**box, "selection": "env-random"}, P.V0_ID))) == \
+        2 * len(P.V0_TEST_CONTEXTS)  # training and selection both cover them
+    cm_sel = cmaes_sources("split-cmaes", {"algo": "cmaes", "train_scenarios": "train", "selection": "train-grid"},
+                           P.V0_ID)
+    assert P.context_leaks(cm_sel) == [] and P.seed_leaks(cm_sel) == []
+    assert cm_sel[1].seed_spans == ((P.SELECTION_SEEDS.start, P.SELECTION_SEEDS.start + 16),)
+    # CMA-ES on the grid's nodes with friction drawn: grid_env_kwargs adds the friction range on v0
+    src = cmaes_sources("split-cmaes", {"algo": "cmaes", "train_scenarios": "train"}, P.V0_ID)[0]
+    assert src.dims["initial_rpm"] == g.initial_rpm and src.dims["friction_a1"] == P.Interval(0.85, 1.15)
