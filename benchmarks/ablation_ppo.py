@@ -3,7 +3,8 @@
     python benchmarks/ablation_ppo.py --budget 300000 --seeds 0 1 2 --out runs/ablation_ppo
     python benchmarks/ablation_ppo.py --out runs/ablation_ppo --table-only      # the table of what has run
 
-Every variant is ``python train.py`` with its YAML (``agents/hyperparams/<algo>.yml``) and the overrides of
+Every variant is ``python train.py`` with its YAML (``benchmarks/ablation_ppo.yml`` -- the plain PPO config of
+before issue 17 -- for PPO, else ``agents/hyperparams/<algo>.yml``) and the overrides of
 :data:`VARIANTS`, ``-n BUDGET`` env steps, seed k, run folder ``<out>/<variant>_seed<k>``; runs one at a
 time (the 2-core machine), a finished run (its ``model.zip``) is not redone. The score of a run is the J of
 its best model (selected on the paper-WOB evaluation during training, ``best.json``) at each of the four
@@ -27,6 +28,8 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 WOBS = (100, 120, 140, 160)
+#: The PPO variants' base: agents/hyperparams/ppo.yml as it was before issue 17 (frozen beside this script).
+BASE_PPO = Path(__file__).with_suffix(".yml")
 MIX = "initial_mix={sliding: 0.3, stuck: 0.2, steady: 0.5}"
 CENTRED = "action_mode=centred_torque"
 NO_OBS_NORM = "normalize={norm_obs: false, norm_reward: true}"
@@ -63,6 +66,8 @@ def train(out: Path, name: str, seed: int, budget: int, extra: list[str]) -> int
         shutil.rmtree(d)
     cmd = [sys.executable, "train.py", "--algo", algo, "--seed", str(seed), "-n", str(budget), "--run-dir", str(d),
            "--no-progress", *extra]
+    if algo == "ppo":  # the plain PPO of before issue 17, not the shipped config
+        cmd += ["-conf", str(BASE_PPO)]
     if env_kw:
         cmd += ["--env-kwargs", *env_kw]
     if params:
