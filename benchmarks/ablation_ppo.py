@@ -131,7 +131,11 @@ def table(out: Path, seeds: list[int], budget: int | None) -> str:
                      f"{below}/{len(runs)} | {np.mean(finals) * 100:.1f} | {sps:.0f} |")
     pi_row = " / ".join(f"{100 * pi[w]:.1f}" for w in WOBS)
     budget_txt = f"{budget} env steps per run" if budget else "the budget of each run's config"
-    return "\n".join(lines) + f"\n\nPaper's PI (Table 3 gains, 0.1 s tick): {pi_row} %. {budget_txt}.\n"
+    sac = json.loads((ROOT / "agents" / "pretrained" / "sac" / "timing.json").read_text())
+    sac_txt = (f"SAC for comparison (the shipped agents/pretrained/sac, timing.json): {sac['env_steps']} env steps in "
+               f"{sac['wall_s']:.0f} s = {sac['env_steps'] / sac['wall_s']:.0f} env-steps/s")
+    return ("\n".join(lines) + f"\n\nPaper's PI (Table 3 gains, 0.1 s tick): {pi_row} %. {budget_txt}. {sac_txt}. "
+            "Env-steps/s include the evaluations, on the shared 2-core machine.\n")
 
 
 def main(argv=None) -> int:
