@@ -1,15 +1,31 @@
-# PPO on DrillString-v0 (rl-baselines3-zoo style: one section per env id). The same env interface as
-# agents/hyperparams/sac.yml (0.1 s tick, 16 kN m torque range, WOB randomized over 100-160 kN; see the
-# notes there). Not tuned to a result: the shipped agent is SAC; this config is for comparison and for
-# the training-throughput benchmark.
+# PPO on DrillString-v0 (rl-baselines3-zoo style: one section per env id): the shipped agents/pretrained/ppo
+# (`python train.py --algo ppo` trains it). From scratch; what makes PPO learn here (the ablation of
+# benchmarks/ablation_ppo.py, table in agents/pretrained/ppo/README.md):
+# * action_mode centred_torque -- a structure prior, no tuned controller: action 0 is T_0, the torque that
+#   holds w_ref at the nominal friction (eq. 2 at w_ref, eq. 6 at WOB_ref), instead of T_max / 2 (which spins
+#   the bit up to 10-20 x w_ref); the whole 0..16 kN m stays reachable. Action 1 is the WOB offset as before.
+# * initial_mix -- 30 % of the episodes start as the paper's (sliding at the drawn initial speed), 20 % stuck
+#   at rest, 50 % in the steady state at w_ref: the agent sees the states it must hold as well as the ones it
+#   must leave. The evaluation (selection) episodes keep the paper's start.
+# * observations not normalized (normalize: norm_obs false; the env's channels are already of order one):
+#   VecNormalize's running statistics, dominated by the first run-away episodes (speed errors of 10-20 x),
+#   squeeze the operating range to a sliver of its input.
+# * the protocol's train split (randomize "train": the training grid of drill_env.protocol) and best-model
+#   selection on its selection seeds (selection: train-grid), never a test context.
 DrillString-v0:
-  n_timesteps: 500000
+  n_timesteps: 1000000
   policy: MlpPolicy
   n_envs: 8
-  normalize: {norm_obs: true, norm_reward: true}
-  env_kwargs: {control_dt: 0.1, torque_max_knm: 16, randomize: {wob_kn: [100, 160], rpm: [80, 120]}}
+  normalize: {norm_obs: false, norm_reward: true}
+  env_kwargs:
+    control_dt: 0.1
+    torque_max_knm: 16
+    randomize: train
+    action_mode: centred_torque
+    initial_mix: {sliding: 0.3, stuck: 0.2, steady: 0.5}
+  selection: train-grid
   eval_freq: 20000
-  eval_wob_kn: [100, 120, 140, 160]
+  n_eval_envs: 8
   checkpoint_freq: 100000
   # memory (issue 10): the observation plus itself 0.5 / 1 / 1.5 / 2 s ago (agents/sb3/obs_history.py) -- the
   # lags the direct-search policies use for the same reason: the surface sees the bit only through the

@@ -256,8 +256,11 @@ def test_env_kwargs_wob_wins_over_yaml_randomize(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "replaces the YAML's randomize wob_kn" in p.stdout
     env_kwargs = yaml.safe_load((run / "config.yml").read_text())["env_kwargs"]
-    # ppo.yml randomizes wob_kn and rpm: the explicit WOB drops only the WOB range
-    assert env_kwargs["wob_kn"] == 140 and env_kwargs["randomize"] == {"rpm": [80, 120]}
+    # ppo.yml draws the protocol's training grid (randomize "train"): the explicit WOB drops only the WOB choice
+    from drill_env.protocol import grid_randomize
+
+    rest = {k: v for k, v in grid_randomize().items() if k != "wob_kn"}
+    assert env_kwargs["wob_kn"] == 140 and env_kwargs["randomize"] == rest
     # the envs really ran at 140 kN: the training env of the config
     from agents.sb3.envs import make_training_env
 
