@@ -13,7 +13,7 @@
 # * the protocol's train split (randomize "train": the training grid of drill_env.protocol) and best-model
 #   selection on its selection seeds (selection: train-grid), never a test context.
 DrillString-v0:
-  n_timesteps: 1000000
+  n_timesteps: 800000
   policy: MlpPolicy
   n_envs: 8
   normalize: {norm_obs: false, norm_reward: true}
