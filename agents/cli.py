@@ -157,6 +157,8 @@ def main(argv: list[str] | None = None) -> int:
         return 2
     if algo == CMAES_ALGO:
         from agents.direct.cli import train as fn
+    elif getattr(args, "optimize", None) is not None:
+        from agents.sb3.optimize import optimize as fn
     else:
         from agents.sb3.trainer import train as fn
     return guarded_main(PROG, fn, args, interrupted="interrupted before training started; nothing saved")

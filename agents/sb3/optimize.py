@@ -164,6 +164,9 @@ def optimize(args) -> int:
 
     from drill_env.files import atomic_write_text
 
+    import torch
+
+    torch.set_num_threads(max(1, int(args.torch_threads)))
     n_trials = int(args.optimize)
     if n_trials < 1:
         raise CLIError(f"--optimize = {n_trials} is out of range; allowed: integer >= 1")

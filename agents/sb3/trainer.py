@@ -339,10 +339,6 @@ def train(args) -> int:
         raise CLIError(f"--torch-threads = {args.torch_threads} is out of range; allowed: integer >= 1")
     torch.set_num_threads(args.torch_threads)
     check_seed(args.seed)
-    if getattr(args, "optimize", None) is not None:
-        from agents.sb3.optimize import optimize
-
-        return optimize(args)
     run, cfg, ckpts = open_run(args)
     resolved = copy.deepcopy(cfg)  # what config.yml records, whatever the builders do with cfg
     tb = str(run.tb) if args.tensorboard_log is None else (args.tensorboard_log or None)
