@@ -160,11 +160,10 @@ def best_yaml(cfg: dict[str, Any]) -> dict[str, Any]:
 def optimize(args) -> int:
     """Run (or continue) the study of ``args.optimize`` trials, then the confirmation; exit code 0."""
     import optuna
+    import torch
     import yaml
 
     from drill_env.files import atomic_write_text
-
-    import torch
 
     torch.set_num_threads(max(1, int(args.torch_threads)))
     n_trials = int(args.optimize)
