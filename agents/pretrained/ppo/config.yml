@@ -2,28 +2,24 @@ algo: ppo
 env_id: DrillString-v0
 seed: 0
 hyperparams_file: agents/hyperparams/ppo.yml
-n_timesteps: 500000
+n_timesteps: 800000
 policy: MlpPolicy
 n_envs: 8
 normalize:
-  norm_obs: true
+  norm_obs: false
   norm_reward: true
 env_kwargs:
   control_dt: 0.1
   torque_max_knm: 16
-  randomize:
-    wob_kn:
-    - 100
-    - 160
-    rpm:
-    - 80
-    - 120
+  randomize: train
+  action_mode: centred_torque
+  initial_mix:
+    sliding: 0.3
+    stuck: 0.2
+    steady: 0.5
+selection: train-grid
 eval_freq: 20000
-eval_wob_kn:
-- 100
-- 120
-- 140
-- 160
+n_eval_envs: 8
 checkpoint_freq: 100000
 obs_history:
   lags_s:
@@ -44,6 +40,5 @@ hyperparameters:
   sde_sample_freq: 4
   policy_kwargs: dict(log_std_init=-2, net_arch=[64, 64])
 eval_env_kwargs: {}
-eval_episodes: 1
-n_eval_envs: 1
+eval_episodes: 16
 vec_env: native
