@@ -85,7 +85,8 @@ def test_smoke_train_save_reload_evaluate(algo, tmp_path):
     agent = load_agent(run)
     assert agent.env_kwargs["control_dt"] == 0.1
     assert not {"t_end", "randomize", "wob_kn"} & set(agent.env_kwargs)  # the scenario is the evaluation's
-    assert agent.obs_rms is not None
+    norm = cfg.get("normalize")  # ppo.yml normalizes the rewards only (issue 17): no observation statistics
+    assert (agent.obs_rms is not None) == bool(norm and (not isinstance(norm, dict) or norm.get("norm_obs", True)))
     out = tmp_path / "eval"
     assert (
         evaluate.main(

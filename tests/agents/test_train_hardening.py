@@ -63,6 +63,7 @@ def test_eval_env_of_one_tick_trains_and_resumes(tmp_path):
     run = tmp_path / "ppo"
     args = tiny("ppo", run, timesteps=128, eval_freq=32)
     args[args.index("--eval-env-kwargs") + 1] = "t_end=0.1"
+    args.insert(args.index("--params") + 1, "selection=null")  # one paper-scenario episode, not ppo.yml's 16
     p = cli(*args)
     assert p.returncode == 0, p.stderr
     assert eval_steps(run) == [32, 64, 96, 128]
@@ -415,7 +416,10 @@ def test_training_on_native_and_dummy_vec_envs_is_the_same(tmp_path):
 
 def test_saved_models_carry_their_settings(tmp_path):
     run = tmp_path / "ppo"
-    assert train.main(tiny("ppo", run, timesteps=64, eval_freq=32)) == 0
+    args = tiny("ppo", run, timesteps=64, eval_freq=32)
+    # observation statistics to carry (ppo.yml normalizes the rewards only); one paper-scenario evaluation
+    args[args.index("--params") + 1:args.index("--params") + 1] = ["normalize={norm_obs: true}", "selection=null"]
+    assert train.main(args) == 0
     for name in ("model.zip", "best_model.zip"):
         meta = read_meta(run / name)
         assert meta["config"]["env_kwargs"]["control_dt"] == 0.1 and meta["config"]["algo"] == "ppo"
