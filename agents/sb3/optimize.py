@@ -10,13 +10,14 @@ The search (the command above and :data:`SEARCH_SPACE` make it reproducible):
 * each trial draws the keys of :data:`SEARCH_SPACE` (dotted paths into the run config: ``hyperparameters.*``,
   ``policy_kwargs.*`` inside ``hyperparameters.policy_kwargs``, ``normalize.norm_obs``, ``n_envs``) with TPE
   (``optuna.samplers.TPESampler(seed=--seed)``), trains ``--optimize-timesteps`` env steps (a short horizon)
-  in ``<dir>/trials/trial_<n>`` with the usual paper-WOB evaluation every ``eval_freq`` steps, reports each
-  evaluation's J_mean to Optuna and is pruned by the median rule (``MedianPruner``: worse than the median of
-  earlier trials at the same step); its value is its best J_mean;
+  in ``<dir>/trials/trial_<n>`` with the run's own evaluation every ``eval_freq`` steps (the score that selects
+  its best model: J_mean over ``eval_wob_kn``, or J over the ``selection`` episodes), reports each evaluation's
+  score to Optuna and is pruned by the median rule (``MedianPruner``: worse than the median of earlier trials
+  at the same step); its value is its best score;
 * the study lives in ``<dir>/study.db`` (sqlite): the same command continues it up to N_TRIALS trials;
 * confirmation: the ``--confirm-top K`` best finished trials are trained again on the full horizon
   (``--confirm-timesteps``, default the base config's ``n_timesteps``) in ``<dir>/confirm/trial_<n>``; the one
-  with the lowest best J_mean is written as ``<dir>/best.yml``, a hyperparameter YAML (one section for the
+  with the lowest best score is written as ``<dir>/best.yml``, a hyperparameter YAML (one section for the
   env id) that can be shipped as ``agents/hyperparams/<algo>.yml``; ``<dir>/confirm.json`` has every result.
 """
 
@@ -100,7 +101,7 @@ def apply(base: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
 
 def train_config(cfg: dict[str, Any], root: Path, watcher=None) -> float:
     """Train the run config ``cfg`` in the run folder ``root`` (reused when it already holds a finished run);
-    its best J_mean (inf when no evaluation ran). ``watcher(eval_callback, model) -> bool``: called at every
+    its best selection score (J_mean or J; inf when no evaluation ran). ``watcher(eval_callback, model) -> bool``: called at every
     step, False stops the training."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
@@ -144,8 +145,8 @@ def _base_config(args, root: Path) -> dict[str, Any]:
     if path.is_file():
         return read_config(path)
     cfg = resolve_config(args)
-    if not cfg.get("eval_wob_kn") or int(cfg.get("eval_freq", -1)) <= 0:
-        raise CLIError("--optimize needs an evaluation (eval_freq > 0 and eval_wob_kn in the YAML): it scores J_mean")
+    if int(cfg.get("eval_freq", -1)) <= 0:
+        raise CLIError("--optimize needs an evaluation (eval_freq > 0): it scores the best model's selection J")
     root.mkdir(parents=True, exist_ok=True)
     write_config(path, cfg)
     return cfg
@@ -191,7 +192,7 @@ def optimize(args) -> int:
             if ev is None or ev.n_evaluations == seen["n"] or ev.last_metrics is None:
                 return True
             seen["n"] = ev.n_evaluations
-            trial.report(float(ev.last_metrics.get("J_mean", ev.last_metrics["J"])), int(model.num_timesteps))
+            trial.report(float(ev.last_metrics[ev.select_key]), int(model.num_timesteps))
             if trial.should_prune():
                 pruned["flag"] = True
                 return False
@@ -215,12 +216,12 @@ def optimize(args) -> int:
         values = {k: t.params[k] for k in SEARCH_SPACE if k in t.params}
         cfg = apply({**base, "n_timesteps": full}, values)
         j = train_config(cfg, root / "confirm" / f"trial_{t.number}")
-        results.append({"trial": t.number, "short_J_mean": t.value, "confirm_J_mean": j, "params": values})
-        print(f"[optimize] confirm trial {t.number}: J_mean {j:.4f} at {full} steps (short: {t.value:.4f})", flush=True)
-    best = min(results, key=lambda r: r["confirm_J_mean"])
+        results.append({"trial": t.number, "short_score": t.value, "confirm_score": j, "params": values})
+        print(f"[optimize] confirm trial {t.number}: score {j:.4f} at {full} steps (short: {t.value:.4f})", flush=True)
+    best = min(results, key=lambda r: r["confirm_score"])
     cfg = apply({**base, "n_timesteps": full}, best["params"])
-    text = (f"# train.py --optimize: trial {best['trial']} of study {STUDY_NAME} ({root / STUDY_DB}), confirmed J_mean "
-            f"{best['confirm_J_mean']:.4f} at {full} env steps\n" + yaml.safe_dump(best_yaml(cfg), sort_keys=False))
+    text = (f"# train.py --optimize: trial {best['trial']} of study {STUDY_NAME} ({root / STUDY_DB}), confirmed score "
+            f"{best['confirm_score']:.4f} at {full} env steps\n" + yaml.safe_dump(best_yaml(cfg), sort_keys=False))
     atomic_write_text(root / BEST_YAML, text)
     atomic_write_text(root / CONFIRM_JSON, json.dumps({"best": best, "confirmed": results}, indent=1) + "\n")
     print(f"[optimize] best: trial {best['trial']} -> {root / BEST_YAML}", flush=True)
