@@ -101,8 +101,8 @@ def apply(base: dict[str, Any], values: dict[str, Any]) -> dict[str, Any]:
 
 def train_config(cfg: dict[str, Any], root: Path, watcher=None) -> float:
     """Train the run config ``cfg`` in the run folder ``root`` (reused when it already holds a finished run);
-    its best selection score (J_mean or J; inf when no evaluation ran). ``watcher(eval_callback, model) -> bool``: called at every
-    step, False stops the training."""
+    its best selection score (J_mean or J; inf when no evaluation ran). ``watcher(eval_callback, model) ->
+    bool``: called at every step, False stops the training."""
     from stable_baselines3.common.callbacks import BaseCallback, CallbackList
 
     from agents.sb3.callbacks import PaperEvalCallback
