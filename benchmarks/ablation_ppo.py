@@ -35,8 +35,8 @@ CENTRED = "action_mode=centred_torque"
 NO_OBS_NORM = "normalize={norm_obs: false, norm_reward: true}"
 #: name -> (algo, extra --env-kwargs, extra -params, what it is)
 VARIANTS: dict[str, tuple[str, list[str], list[str], str]] = {
-    "plain": ("ppo", [], [], "today's ppo.yml: table torque 0..T_max, the paper's start"),
-    "rawobs": ("ppo", [], [NO_OBS_NORM], "observations not normalized (VecNormalize of rewards only)"),
+    "plain": ("ppo", [], [], "ppo.yml before issue 17: table torque 0..T_max, the paper's start"),
+    "rawobs": ("ppo", [], [NO_OBS_NORM], "observations not normalized (rewards still are)"),
     "centred": ("ppo", [CENTRED], [], "torque centred on T_0"),
     "mix": ("ppo", [MIX], [], "initial states sliding 0.3 / stuck 0.2 / steady 0.5"),
     "centred+mix": ("ppo", [CENTRED, MIX], [], "both"),
