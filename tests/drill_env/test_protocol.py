@@ -254,7 +254,8 @@ def test_shipped_agents_on_v0_test_are_out_of_sample():
     """What each shipped agent trained on, against v0-test (the data behind the README's train-split lines)."""
     sources = [s for s in shipped_sources() if s.name.startswith("agents/pretrained/")]
     for s in sources:
-        if s.env_id == P.V0_ID:  # trained on v0: fixed start 70 rpm and nominal friction, which v0-test is not
+        if s.env_id == P.V0_ID and s.dims["initial_rpm"] != tuple(P.TRAINING_GRID.initial_rpm):
+            # trained on v0 off the train split: fixed start 70 rpm and nominal friction, which v0-test is not
             assert s.dims["initial_rpm"] == (70.0,) and s.dims["friction_a1"] == (1.0,), s.name
         assert not any(s.covers(c) for c in P.V0_TEST_CONTEXTS if s.env_id == P.V0_ID), s.name
 
