@@ -63,6 +63,7 @@ def test_eval_env_of_one_tick_trains_and_resumes(tmp_path):
     run = tmp_path / "ppo"
     args = tiny("ppo", run, timesteps=128, eval_freq=32)
     args[args.index("--eval-env-kwargs") + 1] = "t_end=0.1"
+    args.insert(args.index("--params") + 1, "selection=null")  # one paper-scenario episode, not ppo.yml's 16
     p = cli(*args)
     assert p.returncode == 0, p.stderr
     assert eval_steps(run) == [32, 64, 96, 128]
@@ -256,8 +257,11 @@ def test_env_kwargs_wob_wins_over_yaml_randomize(tmp_path):
     assert p.returncode == 0, p.stderr
     assert "replaces the YAML's randomize wob_kn" in p.stdout
     env_kwargs = yaml.safe_load((run / "config.yml").read_text())["env_kwargs"]
-    # ppo.yml randomizes wob_kn and rpm: the explicit WOB drops only the WOB range
-    assert env_kwargs["wob_kn"] == 140 and env_kwargs["randomize"] == {"rpm": [80, 120]}
+    # ppo.yml draws the protocol's training grid (randomize "train"): the explicit WOB drops only the WOB choice
+    from drill_env.protocol import grid_randomize
+
+    rest = {k: v for k, v in grid_randomize().items() if k != "wob_kn"}
+    assert env_kwargs["wob_kn"] == 140 and env_kwargs["randomize"] == rest
     # the envs really ran at 140 kN: the training env of the config
     from agents.sb3.envs import make_training_env
 
@@ -412,7 +416,10 @@ def test_training_on_native_and_dummy_vec_envs_is_the_same(tmp_path):
 
 def test_saved_models_carry_their_settings(tmp_path):
     run = tmp_path / "ppo"
-    assert train.main(tiny("ppo", run, timesteps=64, eval_freq=32)) == 0
+    args = tiny("ppo", run, timesteps=64, eval_freq=32)
+    # observation statistics to carry (ppo.yml normalizes the rewards only); one paper-scenario evaluation
+    args[args.index("--params") + 1:args.index("--params") + 1] = ["normalize={norm_obs: true}", "selection=null"]
+    assert train.main(args) == 0
     for name in ("model.zip", "best_model.zip"):
         meta = read_meta(run / name)
         assert meta["config"]["env_kwargs"]["control_dt"] == 0.1 and meta["config"]["algo"] == "ppo"
