@@ -28,7 +28,14 @@ from numba import prange
 
 from drill_env import _envstep as es
 from drill_env._jit import jit
-from drill_env.observation import ANGLE_SCALE, OBS_INDEX, OMEGA_SCALE
+from drill_env.observation import ANGLE_SCALE, OMEGA_SCALE
+
+# the observation indices and schedule constants of the numpy reference, one source (numba reads globals)
+from .features import _I_ACC, _I_DW, _I_ERR, _I_TQ, _I_WOBREF, _I_WREF
+from .features import RPM_CENTER as _RPM_CENTER
+from .features import RPM_HALF as _RPM_HALF
+from .features import WOB_CENTER_KN as _WOB_CENTER_KN
+from .features import WOB_HALF_KN as _WOB_HALF_KN
 
 (I_LINEAR, I_MLP, I_TANH, I_DELAY_COMP, I_STRING_TORQUE, I_SCHED_WOB, I_SCHED_RPM, I_NA, I_HIDDEN, I_NIN,
  I_NBASE, I_NBASIS, I_NSPEED, I_NTORQUE, I_NSTARTUP) = range(15)
@@ -39,28 +46,13 @@ F_HALF_DT, F_TMAX, F_INERTIA = range(3)
 A_SUM_E, A_E_LAST, A_SUM_POWER, A_RATE_TQ, A_RATE_WOB, A_PREV_TQ, A_PREV_WOB = range(7)
 N_ACC = 7
 
-_I_DW = OBS_INDEX["table_speed_error"]
-_I_ACC = OBS_INDEX["table_accel"]
-_I_ERR = OBS_INDEX["angle_error"]
-_I_TQ = OBS_INDEX["table_torque"]
-_I_WREF = OBS_INDEX["omega_ref"]
-_I_WOBREF = OBS_INDEX["wob_ref"]
-_WOB_CENTER_KN, _WOB_HALF_KN, _RPM_CENTER, _RPM_HALF = 130.0, 30.0, 100.0, 20.0
 
 
 def policy_arrays(cfg) -> tuple[np.ndarray, ...]:
     """(iconf, fconf, lags, tables, table_lengths, knots) of a :class:`~agents.direct.features.PolicyConfig`."""
-    from agents.direct.features import (
-        RPM_CENTER,
-        RPM_HALF,
-        WOB_CENTER_KN,
-        WOB_HALF_KN,
-        _startup_table,
-    )
+    from agents.direct.features import _startup_table
     from drill_env.params import DrillString
 
-    assert (WOB_CENTER_KN, WOB_HALF_KN, RPM_CENTER, RPM_HALF) == (_WOB_CENTER_KN, _WOB_HALF_KN, _RPM_CENTER,
-                                                                  _RPM_HALF)
     ic = np.zeros(N_ICONF, dtype=np.int64)
     ic[I_LINEAR] = cfg.has_linear
     ic[I_MLP] = cfg.policy_class == "mlp"
