@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from .policies import DynamicWOBPolicy, PIPolicy
-from .tuning import TunedGains, cache_dir, cache_key, published_candidates
+from .tuning import TunedGains, cache_dir, cache_key, published_candidates, save_cached
 
 CACHE_VERSION = 1
 #: Reset seeds of the noise streams every candidate is scored on (the training range of drill_env.protocol: never
@@ -188,14 +188,7 @@ def tune_through_env(env_kwargs: dict[str, Any], kernel: TunedGains, *, dynamic:
             f"mean J {100 * res.J:.2f} % over seeds {list(seeds)} (kernel optimum kp {kernel.kp:g}, ki "
             f"{kernel.ki:g}: {100 * res.kernel_env_J:.2f} %; {len(pts)} points, {res.wall_s:.0f} s)")
     if cache:
-        from drill_env.files import atomic_write_text
-
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(path, json.dumps({k: v for k, v in asdict(res).items() if k != "from_cache"},
-                                               indent=1))
-        except OSError:  # a read-only cache only costs the next evaluation a new search
-            pass
+        save_cached(path, res)
     return res
 
 

@@ -24,7 +24,7 @@ import hashlib
 import itertools
 import json
 import time
-from dataclasses import asdict, dataclass, field
+from dataclasses import dataclass, field
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from .observer_lqr import KNOB_LIMITS, ObserverLQRPolicy
-from .tuning import cache_dir, cache_key
+from .tuning import cache_dir, cache_key, save_cached
 
 CACHE_VERSION = 1
 #: The search grid (knob -> values).
@@ -174,14 +174,7 @@ def tune_observer_lqr(env_kwargs: dict[str, Any], *, grid: dict[str, Any] | None
             + ", ".join(f"{k} {v:g}" for k, v in res.knobs.items())
             + f", J {100 * res.J:.2f} % ({res.n_points} designs, {res.wall_s:.1f} s)")
     if cache:
-        from drill_env.files import atomic_write_text
-
-        try:
-            path.parent.mkdir(parents=True, exist_ok=True)
-            atomic_write_text(path, json.dumps({k: v for k, v in asdict(res).items() if k != "from_cache"},
-                                               indent=1))
-        except OSError:  # a read-only cache only costs the next evaluation a new search
-            pass
+        save_cached(path, res)
     return res
 
 

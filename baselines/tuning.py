@@ -53,7 +53,6 @@ import json
 import math
 import os
 import sys
-import tempfile
 import time
 from dataclasses import asdict, dataclass, field, fields, replace
 from pathlib import Path
@@ -417,7 +416,7 @@ def tune(wob_kn: float = 120.0, rpm: float = 100.0, *, dynamic: bool = False, la
             f"{f', kw {res.kw:g}' if dynamic else ''} ({res.source}), J {100 * res.J:.2f} % ({res.wall_s:.1f} s, "
             f"{100 * res.simulated_fraction:.0f} % of the points' horizon simulated)")
     if cache:
-        _write_json(path, {k: v for k, v in asdict(res).items() if k != "from_cache"})
+        save_cached(path, res)
     return res
 
 
@@ -477,14 +476,17 @@ def _read_cached(path: Path, settings: dict[str, Any]) -> TunedGains | None:
     return None
 
 
-def _write_json(path: Path, data: dict) -> None:
+def save_cached(path: Path, result: Any) -> None:
+    """Write a tuning result (a dataclass with a ``from_cache`` flag, which is left out) as JSON to the cache,
+    atomically; the one cache writer of the tuners (this module, :mod:`baselines.env_tuning`,
+    :mod:`baselines.observer_lqr_tuning`). A read-only cache only costs the next evaluation a new search."""
+    from drill_env.files import atomic_write_text
+
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=".tmp-", suffix=".json")
-        with os.fdopen(fd, "w") as f:
-            json.dump(data, f, indent=1)
-        os.replace(tmp, path)
-    except OSError:  # a read-only cache only costs the next evaluation a new sweep
+        atomic_write_text(path, json.dumps({k: v for k, v in asdict(result).items() if k != "from_cache"},
+                                           indent=1))
+    except OSError:
         pass
 
 
