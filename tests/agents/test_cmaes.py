@@ -118,17 +118,23 @@ def test_warm_start_is_the_paper_controller(init):
     policy = DirectPolicy(cfg, initial_params(cfg, init))
     for wob in (100.0, 120.0, 140.0, 160.0):
         ref = (PIPolicy if init == "pi" else DynamicWOBPolicy).from_paper(wob)
-        env = gym.make("DrillString-v0", wob_kn=wob, t_end=4.0)
-        obs, _ = env.reset(seed=0)
-        worst, start = 0.0, True
-        for _ in range(400):
-            a, _ = policy.predict(obs, episode_start=[start])
-            start = False
-            b, _ = ref.predict(obs)
-            worst = max(worst, float(np.abs(a - b).max()))
-            obs, *_ = env.step(b)
-        env.close()
-        assert worst < 1e-6, (wob, worst)
+        assert _worst_gap_along(ref, policy, wob) < 1e-6, wob
+
+
+def _worst_gap_along(ref, policy, wob_kn: float) -> float:
+    """The largest |action difference| of ``policy`` from ``ref`` over 400 ticks (4 s) of ``ref``'s own
+    trajectory on DrillString-v0 at ``wob_kn`` (reset seed 0)."""
+    env = gym.make("DrillString-v0", wob_kn=wob_kn, t_end=4.0)
+    obs, _ = env.reset(seed=0)
+    worst, start = 0.0, True
+    for _ in range(400):
+        a, _ = policy.predict(obs, episode_start=[start])
+        start = False
+        b, _ = ref.predict(obs)
+        worst = max(worst, float(np.abs(a - b).max()))
+        obs, *_ = env.step(b)
+    env.close()
+    return worst
 
 
 def test_zero_init_is_not_the_baseline():
@@ -364,16 +370,8 @@ def test_tuned_warm_start_is_the_tuned_baseline(monkeypatch):
     for wob, (kp, ki, kw) in gains.items():
         env = gym.make("DrillString-v0", wob_kn=wob, t_end=4.0)
         ref = DynamicWOBPolicy.for_env(env, kp=kp, ki=ki, kw=kw)
-        obs, _ = env.reset(seed=0)
-        worst, start = 0.0, True
-        for _ in range(400):
-            a, _ = policy.predict(obs, episode_start=[start])
-            start = False
-            b, _ = ref.predict(obs)
-            worst = max(worst, float(np.abs(a - b).max()))
-            obs, *_ = env.step(b)
         env.close()
-        assert worst < 1e-6, (wob, worst)
+        assert _worst_gap_along(ref, policy, wob) < 1e-6, wob
 
 
 def test_ipop_restart_doubles_the_population_and_resumes_identically(tmp_path):
