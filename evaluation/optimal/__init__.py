@@ -40,25 +40,24 @@ from .actors import PolicyActor, SpecialistActor, StartsActor
 from .cache import CODE_FILES, Cached, cache_path, code_fingerprint, default_cache_dir, lookup, missing_message, run
 from .cli import PROG, build_parser, main, main_args, table
 from .problem import (
-                    CLASSICAL,
-                    KNOTS_S,
-                    PAPER_WOBS,
-                    REFINE_HORIZON_S,
-                    REPO,
-                    ROP_WEIGHT,
-                    SIGMA_KNOTS,
-                    SIGMA_SPECIALIST,
-                    SPECIALIST_SHARE,
-                    STARTS,
-                    VERIFY,
-                    Problem,
-                    _is_agent,
+    CLASSICAL,
+    KNOTS_S,
+    PAPER_WOBS,
+    REFINE_HORIZON_S,
+    REPO,
+    ROP_WEIGHT,
+    SIGMA_KNOTS,
+    SIGMA_SPECIALIST,
+    SPECIALIST_SHARE,
+    STARTS,
+    VERIFY,
+    Problem,
 )
-from .replay import _Recorder, actor_of, startup_split
-from .search import Best, _cma, _refine, _search, _spec, load_policy_file, solve
+from .replay import actor_of, startup_split
+from .search import Best, load_policy_file, solve
 
 __all__ = ["Problem", "CLASSICAL", "Cached", "lookup", "default_cache_dir", "missing_message", "PolicyActor",
            "StartsActor", "SpecialistActor", "Best", "solve", "run", "cache_path", "code_fingerprint", "actor_of",
            "startup_split", "table", "build_parser", "main", "main_args", "load_policy_file", "CODE_FILES", "PROG",
            "KNOTS_S", "PAPER_WOBS", "REFINE_HORIZON_S", "REPO", "ROP_WEIGHT", "SIGMA_KNOTS", "SIGMA_SPECIALIST",
-           "SPECIALIST_SHARE", "STARTS", "VERIFY", "_Recorder", "_cma", "_refine", "_search", "_spec", "_is_agent"]
+           "SPECIALIST_SHARE", "STARTS", "VERIFY"]

@@ -9,6 +9,7 @@ import pytest
 from agents.direct.evaluator import BatchEvaluator
 from drill_env import ENV_ID
 from evaluation import optimal as O
+from evaluation.optimal import replay, search
 from tests.conftest import one_line, run_main
 
 #: Fast starts (no tuning) on a short episode: dynwob is the classical one that sets the ROP floor.
@@ -27,7 +28,7 @@ def tiny(tmp_path_factory):
 
 def _evaluator(p: O.Problem) -> BatchEvaluator:
     cfg = O.load_policy_file(O.REPO / AGENT).config.to_dict()
-    return BatchEvaluator(O._spec(p, cfg, 0.0))
+    return BatchEvaluator(search._spec(p, cfg, 0.0))
 
 
 def test_tiny_run_finishes_and_never_worse_than_its_start(tiny):
@@ -83,7 +84,7 @@ def test_knots_go_through_the_action_map_within_bounds():
     w = a.weights(10)  # t = 0.1 s: halfway between the first two knots
     assert np.allclose(w, [0.5, 0.5])
     ev = _evaluator(p)
-    rec = O._Recorder(a)
+    rec = replay._Recorder(a)
     rows = np.array([[50.0, -50.0, -50.0, 50.0]])
     import gymnasium as gym
 
