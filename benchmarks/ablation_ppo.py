@@ -97,11 +97,11 @@ def read_run(d: Path) -> dict | None:
     except (OSError, ValueError):
         return None
     last = None
-    prog = d / "eval_progress.csv"
-    if prog.is_file():
-        rows = prog.read_text().splitlines()
-        head, tail = rows[0].split(","), rows[-1].split(",")
-        last = float(np.mean([float(tail[head.index(f"J_{w}kN")]) for w in WOBS]))
+    if (d / "eval_progress.csv").is_file():  # the run's last evaluation (the one reader of its records)
+        from evaluation.time_to_beat import read_progress
+
+        prog = read_progress(d, wobs=WOBS)
+        last = float(np.mean([prog.J[w][-1] for w in WOBS]))
     steps = float(timing.get("env_steps", timing.get("steps", 0)))
     wall = float(timing.get("wall_s", 0.0))
     return {"J": [float(best[f"J_{w}kN"]) for w in WOBS], "final_J_mean": last, "steps_per_s": steps / max(wall, 1e-9),
