@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from .policies import DynamicWOBPolicy, PIPolicy
-from .tuning import TunedGains, cache_dir, cache_key, published_candidates, save_cached
+from .tuning import TunedGains, cache_dir, cache_key, load_cached, published_candidates, save_cached
 
 CACHE_VERSION = 1
 #: Reset seeds of the noise streams every candidate is scored on (the training range of drill_env.protocol: never
@@ -160,14 +160,8 @@ def tune_through_env(env_kwargs: dict[str, Any], kernel: TunedGains, *, dynamic:
     key = cache_key(settings)
     path = (Path(cache_path) if cache_path is not None else cache_dir()) / \
         f"{'dynwob' if dynamic else 'pi'}-env-{key}.json"
-    if cache and path.is_file():
-        try:
-            d = json.loads(path.read_text())
-            if d.get("settings") == settings:
-                d["from_cache"] = True
-                return EnvTunedGains(**d)
-        except (OSError, ValueError, TypeError):
-            pass  # an unreadable cache entry is recomputed and replaced
+    if cache and path.is_file() and (hit := load_cached(path, settings, EnvTunedGains)) is not None:
+        return hit
     t0 = time.perf_counter()
     pts = candidates(kernel, dynamic)
     J = env_j(kwargs, pts, dynamic, seeds, **policy_kwargs)

@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 
 from .observer_lqr import KNOB_LIMITS, ObserverLQRPolicy
-from .tuning import cache_dir, cache_key, save_cached
+from .tuning import cache_dir, cache_key, load_cached, save_cached
 
 CACHE_VERSION = 1
 #: The search grid (knob -> values).
@@ -148,14 +148,8 @@ def tune_observer_lqr(env_kwargs: dict[str, Any], *, grid: dict[str, Any] | None
     key = cache_key(settings)
     folder = Path(cache_path) if cache_path is not None else cache_dir()
     path = folder / f"observer-lqr-{key}.json"
-    if cache and path.is_file():
-        try:
-            d = json.loads(path.read_text())
-            if d.get("settings") == settings:
-                d["from_cache"] = True
-                return TunedKnobs(**d)
-        except (OSError, ValueError, TypeError):
-            pass  # an unreadable cache entry is recomputed and replaced
+    if cache and path.is_file() and (hit := load_cached(path, settings, TunedKnobs)) is not None:
+        return hit
     t0 = time.perf_counter()
     pts = [dict(zip(g, v, strict=True)) for v in itertools.product(*g.values())]
     J = episode_j(kwargs, _rows(pts))

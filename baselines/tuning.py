@@ -476,6 +476,20 @@ def _read_cached(path: Path, settings: dict[str, Any]) -> TunedGains | None:
     return None
 
 
+def load_cached(path: Path, settings: dict[str, Any], result_type: type):
+    """The cached ``result_type`` at ``path`` if its ``settings`` equal these, else None (then it is recomputed
+    and replaced; an unreadable entry too): the reader :func:`save_cached` pairs with for the tuners that keep no
+    field checks of their own (:mod:`baselines.env_tuning`, :mod:`baselines.observer_lqr_tuning`)."""
+    try:
+        d = json.loads(path.read_text())
+        if d.get("settings") == settings:
+            d["from_cache"] = True
+            return result_type(**d)
+    except (OSError, ValueError, TypeError):
+        pass
+    return None
+
+
 def save_cached(path: Path, result: Any) -> None:
     """Write a tuning result (a dataclass with a ``from_cache`` flag, which is left out) as JSON to the cache,
     atomically; the one cache writer of the tuners (this module, :mod:`baselines.env_tuning`,
