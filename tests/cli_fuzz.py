@@ -6,6 +6,7 @@ reached) or one ``error:`` line with exit status 2 -- never a traceback."""
 from __future__ import annotations
 
 import argparse
+import contextlib
 import os
 import zipfile
 from pathlib import Path
@@ -126,8 +127,8 @@ def check_outcome(main, argv: list[str], report: FuzzReport, codes=(2,)) -> None
 
 
 def fuzz(main, parser, base_argv: list[str], tmp_path: Path, max_examples: int = 150, codes=(2,)) -> FuzzReport:
-    max_examples = int(os.environ.get("FUZZ_EXAMPLES", max_examples))  # a longer hunt: FUZZ_EXAMPLES=2000
     """Run ``max_examples`` hypothesis examples of ``main(base_argv + fuzzed flags)``; the report."""
+    max_examples = int(os.environ.get("FUZZ_EXAMPLES", max_examples))  # a longer hunt: FUZZ_EXAMPLES=2000
     files = hostile_files(tmp_path / "hostile")
     report = FuzzReport()
 
@@ -137,6 +138,10 @@ def fuzz(main, parser, base_argv: list[str], tmp_path: Path, max_examples: int =
     def run(extra):
         check_outcome(main, [*base_argv, *extra], report, codes)
 
-    run()
+    # a fuzzed relative --out such as "nan" is a valid folder name: create it in the test's folder, not the repo's
+    cwd = tmp_path / "cwd"
+    cwd.mkdir(exist_ok=True)
+    with contextlib.chdir(cwd):
+        run()
     print(f"fuzz: {report.examples} examples, {report.accepted} accepted, {report.refused} refused")
     return report
