@@ -64,6 +64,9 @@ def _sb3_arguments(g) -> None:
                    "--run-dir (the same command resumes it)")
     g.add_argument("--optimize-timesteps", type=int, default=100_000, metavar="N",
                    help="env steps of each search trial (the short horizon)")
+    g.add_argument("--optimize-seeds", type=int, default=1, metavar="K",
+                   help="training seeds per search trial (--seed, --seed+1, ...); a trial's value is the worst of "
+                   "their best selection scores (robust to a seed that fails)")
     g.add_argument("--confirm-top", type=int, default=3, metavar="K", help="trials confirmed on the full horizon")
     g.add_argument("--confirm-timesteps", type=int, metavar="N",
                    help="env steps of each confirmation run (default: the YAML's n_timesteps)")

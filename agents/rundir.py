@@ -157,8 +157,9 @@ def read_timing(root: Path) -> dict | None:
 
 def write_timing(run: RunPaths, algo: str, seed: int, wall_s: float, env_steps: int, add: bool = False,
                  **extra) -> None:
-    """``timing.json``: the run's training wall time (s) and env steps, what the scoreboard reports; with
-    ``add`` the numbers are added to those already in the file (a resumed SB3 run)."""
+    """``timing.json``: the run's training wall time (s) and env steps, what the scoreboard reports, and the
+    ``extra`` keys (``cpu_s``: the process CPU time, the wall time's proxy on a shared machine); with ``add``
+    the wall time, env steps and ``cpu_s`` are added to those already in the file (a resumed SB3 run)."""
     import json
 
     from drill_env.files import atomic_write_text
@@ -168,6 +169,8 @@ def write_timing(run: RunPaths, algo: str, seed: int, wall_s: float, env_steps: 
         try:
             wall_s += float(old.get("wall_s", 0.0))
             env_steps += int(old.get("env_steps", 0))
+            if "cpu_s" in extra and "cpu_s" in old:
+                extra["cpu_s"] = float(extra["cpu_s"]) + float(old["cpu_s"])
         except (ValueError, TypeError):
             pass
     data = {"algo": algo, "seed": int(seed), "wall_s": float(wall_s), "env_steps": int(env_steps), **extra}

@@ -23,10 +23,11 @@ DrillString-v0:
     randomize: train
     action_mode: centred_torque
     initial_mix: {sliding: 0.3, stuck: 0.2, steady: 0.5}
+    wob_penalty: 1.0
   selection: train-grid
   eval_freq: 20000
   n_eval_envs: 8
-  checkpoint_freq: 100000
+  checkpoint_freq: 50000
   # memory (issue 10): the observation plus itself 0.5 / 1 / 1.5 / 2 s ago (agents/sb3/obs_history.py) -- the
   # lags the direct-search policies use for the same reason: the surface sees the bit only through the
   # string's delayed torque and speed waves

@@ -1,19 +1,23 @@
 """``train.py --optimize N_TRIALS``: an Optuna search over our own YAML keys, then confirmation on full horizons.
 
-    python train.py --algo ppo --optimize 40 --run-dir runs/ppo_optimize        # the study of agents/.../ppo.yml
-    python train.py --algo ppo --optimize 40 --run-dir runs/ppo_optimize        # again: resumes the study
+    python train.py --algo ppo --optimize 14 --optimize-timesteps 120000 --optimize-seeds 2 --confirm-top 1 \
+        --run-dir runs/ppo_optimize          # the study behind agents/hyperparams/ppo.yml (again: resumes it)
 
 The search (the command above and :data:`SEARCH_SPACE` make it reproducible):
 
 * the base config is the run config ``train.py`` would train (YAML section + command-line overrides), saved
-  as ``<dir>/base_config.yml`` at the first call and reused on resume;
+  as ``<dir>/base_config.yml`` at the first call and reused on resume; its own values of the search space are
+  the study's first trial (the reference the search has to beat);
 * each trial draws the keys of :data:`SEARCH_SPACE` (dotted paths into the run config: ``hyperparameters.*``,
   ``policy_kwargs.*`` inside ``hyperparameters.policy_kwargs``, ``normalize.norm_obs``, ``n_envs``) with TPE
-  (``optuna.samplers.TPESampler(seed=--seed)``), trains ``--optimize-timesteps`` env steps (a short horizon)
-  in ``<dir>/trials/trial_<n>`` with the run's own evaluation every ``eval_freq`` steps (the score that selects
-  its best model: J_mean over ``eval_wob_kn``, or J over the ``selection`` episodes), reports each evaluation's
-  score to Optuna and is pruned by the median rule (``MedianPruner``: worse than the median of earlier trials
-  at the same step); its value is its best score;
+  (``optuna.samplers.TPESampler(seed=--seed)``) and trains ``--optimize-timesteps`` env steps (a short horizon)
+  for each of ``--optimize-seeds K`` training seeds (``--seed`` + 0..K-1) in ``<dir>/trials/trial_<n>[_seed<k>]``
+  with the run's own evaluation every ``eval_freq`` steps (the score that selects its best model: J_mean over
+  ``eval_wob_kn``, or J over the ``selection`` episodes -- training / selection scenarios only, never a test
+  case); each evaluation's score is reported to Optuna (seed k's at k x the short horizon + its step) and the
+  trial is pruned by the median rule (``MedianPruner``: worse than the median of earlier trials at the same
+  step); its value is the **worst** over its seeds of their best score, so a configuration that learns on one
+  seed only does not win;
 * the study lives in ``<dir>/study.db`` (sqlite): the same command continues it up to N_TRIALS trials;
 * confirmation: the ``--confirm-top K`` best finished trials are trained again on the full horizon
   (``--confirm-timesteps``, default the base config's ``n_timesteps``) in ``<dir>/confirm/trial_<n>``; the one
@@ -26,6 +30,7 @@ from __future__ import annotations
 import copy
 import json
 import sys
+import time
 from pathlib import Path
 from typing import Any
 
@@ -34,20 +39,20 @@ from agents.rundir import RunPaths
 from drill_env.cli import CLIError
 
 #: The search space: dotted config key -> ("loguniform" | "uniform", low, high) or ("categorical", choices).
+#: PPO's, narrowed to the keys that move a 12-16 trial study (issue 17): the ingredients the ablation found
+#: necessary stay fixed in the base config (centred torque, initial-state mix, raw observations, the train
+#: split, ``wob_penalty``), and so do n_envs 8 and gSDE (without it the Gaussian noise per tick runs the bit away).
 SEARCH_SPACE: dict[str, tuple] = {
-    "hyperparameters.learning_rate": ("loguniform", 5e-5, 1e-3),
-    "hyperparameters.n_steps": ("categorical", [128, 256, 512, 1024]),
+    "hyperparameters.learning_rate": ("loguniform", 1e-4, 1e-3),
+    "hyperparameters.n_steps": ("categorical", [256, 512, 1024]),
     "hyperparameters.batch_size": ("categorical", [128, 256, 512]),
     "hyperparameters.n_epochs": ("categorical", [5, 10, 20]),
     "hyperparameters.gamma": ("categorical", [0.95, 0.98, 0.99]),
     "hyperparameters.gae_lambda": ("categorical", [0.9, 0.95, 0.98]),
     "hyperparameters.clip_range": ("categorical", [0.1, 0.2, 0.3]),
     "hyperparameters.ent_coef": ("loguniform", 1e-6, 1e-2),
-    "hyperparameters.use_sde": ("categorical", [True, False]),
-    "policy_kwargs.log_std_init": ("uniform", -3.0, 0.0),
+    "policy_kwargs.log_std_init": ("uniform", -3.0, -1.0),
     "policy_kwargs.net_arch": ("categorical", ["64x64", "256x256", "linear_actor"]),
-    "normalize.norm_obs": ("categorical", [True, False]),
-    "n_envs": ("categorical", [8, 16]),
 }
 #: The network choices of ``policy_kwargs.net_arch`` (Optuna's categorical choices must be plain values).
 NET_ARCHS = {"64x64": [64, 64], "256x256": [256, 256], "linear_actor": {"pi": [], "vf": [64, 64]}}
@@ -66,6 +71,33 @@ def sample(trial, space: dict[str, tuple] = SEARCH_SPACE) -> dict[str, Any]:
             out[key] = trial.suggest_float(key, spec[1], spec[2], log=kind == "loguniform")
         else:
             raise ValueError(f"search space {key}: unknown kind {kind!r}")
+    return out
+
+
+def base_values(base: dict[str, Any], space: dict[str, tuple] = SEARCH_SPACE) -> dict[str, Any]:
+    """The base config's own values of the search space's keys (inside each key's range or choices; a key
+    the base does not set, or sets outside the space, is left out): the study's first trial, the reference."""
+    from agents.sb3.hyperparams import _dict_expr
+
+    hp = base.get("hyperparameters") or {}
+    pk = hp.get("policy_kwargs") or {}
+    pk = dict(_dict_expr(pk, "policy_kwargs") if isinstance(pk, str) else pk)
+    norm = base.get("normalize")
+    norm = norm if isinstance(norm, dict) else {"norm_obs": bool(norm), "norm_reward": bool(norm)}
+    out = {}
+    for key, spec in space.items():
+        head, _, name = key.partition(".")
+        src = {"hyperparameters": hp, "policy_kwargs": pk, "normalize": norm}.get(head, base)
+        k = name or head
+        if k not in src:
+            continue
+        v = src[k]
+        if key == "policy_kwargs.net_arch":
+            v = next((n for n, a in NET_ARCHS.items() if a == v), None)
+        if spec[0] == "categorical" and v in spec[1]:
+            out[key] = v
+        elif spec[0] != "categorical" and isinstance(v, (int, float)) and spec[1] <= float(v) <= spec[2]:
+            out[key] = float(v)
     return out
 
 
@@ -137,6 +169,28 @@ def train_config(cfg: dict[str, Any], root: Path, watcher=None) -> float:
         return float("inf")
 
 
+def trial_dir(root: Path, number: int, k: int, n_seeds: int) -> Path:
+    """The run folder of a trial's ``k``-th training seed (``trial_<n>`` alone when a trial has one seed)."""
+    name = f"trial_{number}" if n_seeds == 1 else f"trial_{number}_seed{k}"
+    return root / "trials" / name
+
+
+def _pruning_watch(trial, offset: int):
+    """A ``train_config`` watcher reporting each new evaluation's score to Optuna at ``offset`` + the model's
+    step (the k-th seed of a trial at k x the short horizon: every trial's seed k is compared at the same
+    steps) and stopping the training when the median rule prunes the trial."""
+    seen = {"n": 0}
+
+    def watch(ev, model) -> bool:
+        if ev is None or ev.n_evaluations == seen["n"] or ev.last_metrics is None:
+            return True
+        seen["n"] = ev.n_evaluations
+        trial.report(float(ev.last_metrics[ev.select_key]), offset + int(model.num_timesteps))
+        return not trial.should_prune()
+
+    return watch
+
+
 def _base_config(args, root: Path) -> dict[str, Any]:
     from agents.config import read_config
     from agents.sb3.run_config import resolve_config
@@ -182,31 +236,32 @@ def optimize(args) -> int:
         direction="minimize", sampler=optuna.samplers.TPESampler(seed=int(base.get("seed") or 0)),
         pruner=optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=2 * int(base["eval_freq"])))
     done = [t for t in study.trials if t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)]
+    n_seeds = int(getattr(args, "optimize_seeds", 1) or 1)
+    if n_seeds < 1:
+        raise CLIError(f"--optimize-seeds = {n_seeds} is out of range; allowed: integer >= 1")
+    seed0 = int(base.get("seed") or 0)
+    if not study.trials:
+        study.enqueue_trial(base_values(base), user_attrs={"reference": "the base config"})
 
     def objective(trial) -> float:
-        cfg = apply({**base, "n_timesteps": short}, sample(trial))
-        pruned = {"flag": False}
-        seen = {"n": 0}
-
-        def watch(ev, model) -> bool:
-            if ev is None or ev.n_evaluations == seen["n"] or ev.last_metrics is None:
-                return True
-            seen["n"] = ev.n_evaluations
-            trial.report(float(ev.last_metrics[ev.select_key]), int(model.num_timesteps))
+        values = sample(trial)
+        scores = []
+        for k in range(n_seeds):
+            cfg = apply({**base, "n_timesteps": short, "seed": seed0 + k}, values)
+            where = trial_dir(root, trial.number, k, n_seeds)
+            scores.append(train_config(cfg, where, _pruning_watch(trial, k * short)))
             if trial.should_prune():
-                pruned["flag"] = True
-                return False
-            return True
-
-        value = train_config(cfg, root / "trials" / f"trial_{trial.number}", watch)
-        if pruned["flag"]:
-            raise optuna.TrialPruned()
-        return value
+                raise optuna.TrialPruned()
+        trial.set_user_attr("scores", scores)
+        return max(scores)
 
     for _ in range(max(0, n_trials - len(done))):
+        w0, c0 = time.perf_counter(), time.process_time()
         study.optimize(objective, n_trials=1, catch=(CLIError,))
         t = study.trials[-1]
-        print(f"[optimize] trial {t.number}: {t.state.name.lower()}, value {t.value}", flush=True)
+        print(f"[optimize] trial {t.number}: {t.state.name.lower()}, value {t.value} (seeds: "
+              f"{t.user_attrs.get('scores')}; wall {time.perf_counter() - w0:.0f} s, CPU "
+              f"{time.process_time() - c0:.0f} s) {t.params}", flush=True)
     finished = sorted((t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE), key=lambda t: t.value)
     if not finished:
         print("[optimize] no trial finished (all pruned or failed): no confirmation, no best.yml", file=sys.stderr)

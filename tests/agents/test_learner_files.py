@@ -370,3 +370,15 @@ def test_progress_csv_with_an_older_header_keeps_every_value_under_its_name(tmp_
     assert rows == [{"generation": "1", "J_best_so_far": "0.5", "fitness_best_so_far": ""},
                     {"generation": "2", "J_best_so_far": "0.4", "fitness_best_so_far": "0.7"}]
     assert np.isfinite(float(rows[1]["fitness_best_so_far"]))
+
+
+def test_timing_adds_cpu_time_of_a_resumed_run(tmp_path):
+    import json
+
+    from agents.rundir import RunPaths, write_timing
+
+    run = RunPaths(tmp_path)
+    write_timing(run, "ppo", 0, 10.0, 100, add=True, cpu_s=8.0)
+    write_timing(run, "ppo", 0, 5.0, 50, add=True, cpu_s=4.0)
+    t = json.loads(run.timing.read_text())
+    assert (t["wall_s"], t["env_steps"], t["cpu_s"]) == (15.0, 150, 12.0)

@@ -3,6 +3,8 @@ and resuming the study from its sqlite file."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import pytest
 import yaml
 
@@ -53,3 +55,45 @@ def test_apply_puts_dotted_keys_into_the_config():
     assert cfg["normalize"] == {"norm_obs": False, "norm_reward": True}
     assert "sde_sample_freq" not in cfg["hyperparameters"]
     assert base["n_envs"] == 8  # the base is left alone
+
+
+def test_base_values_are_the_configs_own_point_of_the_space():
+    from agents.config import load_hyperparams
+    from agents.sb3.optimize import base_values
+
+    base = load_hyperparams(Path(train.__file__).parent / "agents" / "hyperparams" / "ppo.yml", "DrillString-v0")
+    values = base_values(base)
+    # the shipped config is trial 0 of the study; its ent_coef 0 is outside the log range, so TPE draws that one
+    assert set(values) == set(SEARCH_SPACE) - {"hyperparameters.ent_coef"}
+    cfg = apply(base, values)
+    hp, pk = cfg["hyperparameters"], cfg["hyperparameters"]["policy_kwargs"]
+    assert hp["learning_rate"] == base["hyperparameters"]["learning_rate"] and pk["net_arch"] == [64, 64]
+    assert base_values({"hyperparameters": {"gamma": 0.5, "learning_rate": 3e-4}}) == {
+        "hyperparameters.learning_rate": 3e-4}  # outside the choices: left out
+    # equal-ROP (issue 17): the WOB penalty of sac_split, fixed in the base config, not searched
+    assert base["env_kwargs"]["wob_penalty"] == 1.0 and base["checkpoint_freq"] <= 50_000
+
+
+def test_a_trials_value_is_the_worst_of_its_seeds_and_trial_0_is_the_base(tmp_path, monkeypatch):
+    import optuna
+
+    import agents.sb3.optimize as opt
+
+    calls = []
+
+    def fake(cfg, root, watcher=None):
+        calls.append((int(cfg["seed"]), root.name, int(cfg["n_timesteps"])))
+        return 0.1 * (1 + int(cfg["seed"]))  # seed 1 is the bad one
+
+    monkeypatch.setattr(opt, "train_config", fake)
+    run = tmp_path / "study"
+    assert train.main(["--algo", "ppo", "--run-dir", str(run), "--optimize", "2", "--optimize-timesteps", "1000",
+                       "--optimize-seeds", "2", "--confirm-top", "1", "--confirm-timesteps", "3000",
+                       "--seed", "0", "--no-progress"]) == 0
+    assert calls[:4] == [(0, "trial_0_seed0", 1000), (1, "trial_0_seed1", 1000), (0, "trial_1_seed0", 1000),
+                         (1, "trial_1_seed1", 1000)]
+    assert calls[4] == (0, calls[4][1], 3000)  # the confirmation: the full horizon, the base seed
+    study = optuna.load_study(study_name=opt.STUDY_NAME, storage=f"sqlite:///{run / opt.STUDY_DB}")
+    assert [t.value for t in study.trials] == [pytest.approx(0.2)] * 2  # the worst seed, not the mean / best
+    ref = opt.base_values(yaml.safe_load((run / opt.BASE_CONFIG).read_text()))
+    assert ref and {k: study.trials[0].params[k] for k in ref} == ref
