@@ -13,7 +13,7 @@
 # * the protocol's train split (randomize "train": the training grid of drill_env.protocol) and best-model
 #   selection on its selection seeds (selection: train-grid), never a test context.
 DrillString-v0:
-  n_timesteps: 800000
+  n_timesteps: 600000
   policy: MlpPolicy
   n_envs: 8
   normalize: {norm_obs: false, norm_reward: true}
@@ -32,18 +32,21 @@ DrillString-v0:
   # lags the direct-search policies use for the same reason: the surface sees the bit only through the
   # string's delayed torque and speed waves
   obs_history: {lags_s: [0.5, 1.0, 1.5, 2.0]}
-  hyperparameters:
+  # tuned by search (issue 17): trial 7 of `train.py --algo ppo --optimize 14 --optimize-timesteps 120000
+  # --optimize-seeds 2 --confirm-top 1 --confirm-timesteps 600000` (agents/sb3/optimize.py: the worst of 2
+  # training seeds' best selection J at 120k steps, median pruning; 14 trials, trial 0 the hand config above)
+  hyperparameters: &ppo_tuned
     n_steps: 512
-    batch_size: 256
+    batch_size: 128
     n_epochs: 10
-    learning_rate: 0.0003
-    gamma: 0.98
-    gae_lambda: 0.95
-    clip_range: 0.2
-    ent_coef: 0.0
+    learning_rate: 0.0005056949114147481
+    gamma: 0.95
+    gae_lambda: 0.98
+    clip_range: 0.3
+    ent_coef: 0.007981527604500578
     use_sde: true
     sde_sample_freq: 4
-    policy_kwargs: "dict(log_std_init=-2, net_arch=[64, 64])"
+    policy_kwargs: "dict(log_std_init=-1.288393315214778, net_arch=dict(pi=[], vf=[64, 64]))"
 
 # The rig variant (issue 10 item 3): the same agent on DrillStringRig-v0 -- its lags, slew limits, 1 % sensor
 # noise and its randomization (WOB_ref 100-160 kN, omega_ref 60-120 rpm, start 50-90 rpm, friction and
@@ -72,3 +75,29 @@ DrillStringRig-v0:
     use_sde: true
     sde_sample_freq: 4
     policy_kwargs: "dict(log_std_init=-2, net_arch=[64, 64])"
+
+# The same tuned PPO on the rig (issue 17: DrillStringRig-v1, the drive's anti-reverse): the v0 section's
+# ingredients (centred torque, initial-state mix, raw observations, wob_penalty 1 for the equal-ROP rule) and
+# hyperparameters, on the rig's own randomization (training episodes from the envs' reset seeds, inside the
+# protocol's training seeds), best model selected on that randomization at the protocol's selection seeds
+# (selection env-random: 16 episodes, never a rig-test seed).
+DrillStringRig-v1:
+  n_timesteps: 400000
+  policy: MlpPolicy
+  n_envs: 8
+  normalize: {norm_obs: false, norm_reward: true}
+  env_kwargs:
+    control_dt: 0.1
+    torque_max_knm: 16
+    sensor_delay_ticks: 1
+    action_mode: centred_torque
+    initial_mix: {sliding: 0.3, stuck: 0.2, steady: 0.5}
+    wob_penalty: 1.0
+  eval_env_kwargs: {}
+  eval_wob_kn: null
+  selection: env-random
+  eval_freq: 20000
+  n_eval_envs: 16
+  checkpoint_freq: 50000
+  obs_history: {lags_s: [0.5, 1.0, 1.5, 2.0]}
+  hyperparameters: *ppo_tuned

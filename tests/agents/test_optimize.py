@@ -63,11 +63,14 @@ def test_base_values_are_the_configs_own_point_of_the_space():
 
     base = load_hyperparams(Path(train.__file__).parent / "agents" / "hyperparams" / "ppo.yml", "DrillString-v0")
     values = base_values(base)
-    # the shipped config is trial 0 of the study; its ent_coef 0 is outside the log range, so TPE draws that one
-    assert set(values) == set(SEARCH_SPACE) - {"hyperparameters.ent_coef"}
-    cfg = apply(base, values)
-    hp, pk = cfg["hyperparameters"], cfg["hyperparameters"]["policy_kwargs"]
-    assert hp["learning_rate"] == base["hyperparameters"]["learning_rate"] and pk["net_arch"] == [64, 64]
+    assert set(values) == set(SEARCH_SPACE)  # the shipped config is a point of the space (trial 7 of the study)
+    cfg = apply(base, values)  # and putting its own values back changes nothing
+    assert {k: v for k, v in cfg["hyperparameters"].items() if k != "policy_kwargs"} == {
+        k: v for k, v in base["hyperparameters"].items() if k != "policy_kwargs"}
+    assert cfg["hyperparameters"]["policy_kwargs"] == {"log_std_init": pytest.approx(-1.288393315214778),
+                                                       "net_arch": {"pi": [], "vf": [64, 64]}}
+    hand = {"hyperparameters": {"learning_rate": 3e-4, "ent_coef": 0.0, "policy_kwargs": "dict(net_arch=[64, 64])"}}
+    assert base_values(hand) == {"hyperparameters.learning_rate": 3e-4, "policy_kwargs.net_arch": "64x64"}
     assert base_values({"hyperparameters": {"gamma": 0.5, "learning_rate": 3e-4}}) == {
         "hyperparameters.learning_rate": 3e-4}  # outside the choices: left out
     # equal-ROP (issue 17): the WOB penalty of sac_split, fixed in the base config, not searched
