@@ -29,18 +29,21 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     p.add_argument("results", type=Path, help="an evaluate.py results.csv")
     p.add_argument("--pi", default="pi", help="the paper's PI baseline's name in the table")
+    p.add_argument("--vs", nargs="*", default=[], metavar="NAME",
+                   help="classical baselines to count wins against one by one as well (e.g. dynwob-tuned)")
     args = p.parse_args(argv)
     rows = defaultdict(dict)  # policy -> wob -> row
     with open(args.results) as fh:
         for r in csv.DictReader(fh):
-            rows[r["policy"]][float(r["wob_kn"])] = {"J": float(r["J"]), "rop_ratio": float(r["rop_ratio"]),
+            wob = r.get("wob_kn") or r["drawn_wob_kn"]  # a --wob-kn run, or a --suite paper run's drawn WOB
+            rows[r["policy"]][float(wob)] = {"J": float(r["J"]), "rop_ratio": float(r["rop_ratio"]),
                                                      "policy": r["policy"]}
     classical = [name for name in rows if name in BASELINES]
     agents = [name for name in rows if name not in BASELINES]
     wobs = sorted({w for name in rows for w in rows[name]})
     print("| policy | " + " | ".join(f"{w:g} kN: J % (PI; best classical, ROP)" for w in wobs)
-          + " | below PI | wins vs best classical |")
-    print("|---|" + "---|" * len(wobs) + "---:|---:|")
+          + " | below PI | wins vs best classical |" + "".join(f" wins vs {v} |" for v in args.vs))
+    print("|---|" + "---|" * len(wobs) + "---:|---:|" + "---:|" * len(args.vs))
     for a in agents:
         cells, below, won = [], 0, 0
         for w in wobs:
@@ -53,7 +56,10 @@ def main(argv=None) -> int:
             won += ok_w
             cells.append(f"{100 * me['J']:.2f} ({100 * pi:.2f}; {rival['policy']} {100 * rival['J']:.2f}, ROP "
                          f"{me['rop_ratio']:.3f} vs {rival['rop_ratio']:.3f}){' win' if ok_w else ''}")
-        print(f"| {a} | " + " | ".join(cells) + f" | {below}/{len(wobs)} | {won}/{len(wobs)} |")
+        vs = [sum(wins(rows[a][w]["J"], rows[a][w]["rop_ratio"], rows[v][w]["J"], rows[v][w]["rop_ratio"])
+                  for w in wobs) for v in args.vs]
+        print(f"| {a} | " + " | ".join(cells) + f" | {below}/{len(wobs)} | {won}/{len(wobs)} |"
+              + "".join(f" {n}/{len(wobs)} |" for n in vs))
     return 0
 
 

@@ -1,8 +1,8 @@
 algo: ppo
 env_id: DrillString-v0
-seed: 0
+seed: 2
 hyperparams_file: agents/hyperparams/ppo.yml
-n_timesteps: 800000
+n_timesteps: 600000
 policy: MlpPolicy
 n_envs: 8
 normalize:
@@ -17,10 +17,11 @@ env_kwargs:
     sliding: 0.3
     stuck: 0.2
     steady: 0.5
+  wob_penalty: 1.0
 selection: train-grid
 eval_freq: 20000
 n_eval_envs: 8
-checkpoint_freq: 100000
+checkpoint_freq: 50000
 obs_history:
   lags_s:
   - 0.5
@@ -29,16 +30,17 @@ obs_history:
   - 2.0
 hyperparameters:
   n_steps: 512
-  batch_size: 256
+  batch_size: 128
   n_epochs: 10
-  learning_rate: 0.0003
-  gamma: 0.98
-  gae_lambda: 0.95
-  clip_range: 0.2
-  ent_coef: 0.0
+  learning_rate: 0.0005056949114147481
+  gamma: 0.95
+  gae_lambda: 0.98
+  clip_range: 0.3
+  ent_coef: 0.007981527604500578
   use_sde: true
   sde_sample_freq: 4
-  policy_kwargs: dict(log_std_init=-2, net_arch=[64, 64])
+  policy_kwargs: dict(log_std_init=-1.288393315214778, net_arch=dict(pi=[], vf=[64,
+    64]))
 eval_env_kwargs: {}
 eval_episodes: 16
 vec_env: native
