@@ -10,6 +10,8 @@
 # * observations not normalized (normalize: norm_obs false; the env's channels are already of order one):
 #   VecNormalize's running statistics, dominated by the first run-away episodes (speed errors of 10-20 x),
 #   squeeze the operating range to a sliver of its input.
+# * wob_penalty 1 (the reward's WOB-shortfall term, as sac_rop / sac_split): the equal-ROP rule, so that the
+#   agent does not buy its J by lowering the WOB (the hand config of before held it ~17 % low)
 # * the protocol's train split (randomize "train": the training grid of drill_env.protocol) and best-model
 #   selection on its selection seeds (selection: train-grid), never a test context.
 DrillString-v0:
@@ -34,7 +36,9 @@ DrillString-v0:
   obs_history: {lags_s: [0.5, 1.0, 1.5, 2.0]}
   # tuned by search (issue 17): trial 7 of `train.py --algo ppo --optimize 14 --optimize-timesteps 120000
   # --optimize-seeds 2 --confirm-top 1 --confirm-timesteps 600000` (agents/sb3/optimize.py: the worst of 2
-  # training seeds' best selection J at 120k steps, median pruning; 14 trials, trial 0 the hand config above)
+  # training seeds' best selection J at 120k steps, median pruning; 14 trials; trial 0 was the hand config of
+  # before -- n_steps 512, batch 256, lr 3e-4, gamma 0.98, lambda 0.95, clip 0.2, log sigma0 -2, 64x64 -- so the
+  # same command on this file starts its study from trial 7 instead)
   hyperparameters: &ppo_tuned
     n_steps: 512
     batch_size: 128
