@@ -156,9 +156,10 @@ def read_timing(root: Path) -> dict | None:
 
 
 def write_timing(run: RunPaths, algo: str, seed: int, wall_s: float, env_steps: int, add: bool = False,
-                 **extra) -> None:
-    """``timing.json``: the run's training wall time (s) and env steps, what the scoreboard reports; with
-    ``add`` the numbers are added to those already in the file (a resumed SB3 run)."""
+                 cpu_s: float | None = None, **extra) -> None:
+    """``timing.json``: the run's training wall time (s) and env steps, what the scoreboard reports, and with
+    ``cpu_s`` the process CPU time (s; ``time.process_time``: the wall time of a single-threaded run on a quiet
+    machine); with ``add`` the numbers are added to those already in the file (a resumed SB3 run)."""
     import json
 
     from drill_env.files import atomic_write_text
@@ -168,9 +169,12 @@ def write_timing(run: RunPaths, algo: str, seed: int, wall_s: float, env_steps: 
         try:
             wall_s += float(old.get("wall_s", 0.0))
             env_steps += int(old.get("env_steps", 0))
+            if cpu_s is not None and "cpu_s" in old:
+                cpu_s += float(old["cpu_s"])
         except (ValueError, TypeError):
             pass
-    data = {"algo": algo, "seed": int(seed), "wall_s": float(wall_s), "env_steps": int(env_steps), **extra}
+    data = {"algo": algo, "seed": int(seed), "wall_s": float(wall_s), "env_steps": int(env_steps),
+            **({} if cpu_s is None else {"cpu_s": float(cpu_s)}), **extra}
     atomic_write_text(run.timing, json.dumps(data, indent=1) + "\n")
 
 

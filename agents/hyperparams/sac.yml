@@ -44,7 +44,7 @@ DrillString-v0:
 # noise and its randomization (WOB_ref 100-160 kN, omega_ref 60-120 rpm, start 50-90 rpm, friction and
 # actuator lags scaled) on by default; evaluated (best-model selection) on the rig's nominal scenario. At a
 # 0.1 s tick the rig's 20 ms sensor delay is taken as one tick (0.1 s: at least the rig's delay, never less).
-DrillStringRig-v0:
+DrillStringRig-v0: &rig_v0
   n_timesteps: 300000
   policy: MlpPolicy
   n_envs: 8
@@ -68,3 +68,20 @@ DrillStringRig-v0:
     gradient_steps: 2
     ent_coef: auto_0.1
     policy_kwargs: "dict(net_arch=dict(pi=[], qf=[64, 64]))"
+
+# The rig agent of issue 16 (agents/pretrained/sac_rig_split): the v0 rig section on the anti-reverse rig
+# (DrillStringRig-v1) with the ROP rule in the reward (wob_penalty 1, as sac_split) and the best model selected on
+# the rig's own randomization at the protocol's selection seeds (selection env-random: 16 episodes from
+# drill_env.protocol.SELECTION_SEEDS, never a rig-test seed). Training episodes draw the rig's randomization
+# from the envs' own reset seeds (seed + i, inside TRAINING_SEEDS). Budget 200k steps: three seeds fit one
+# after the other in this session's compute (see the agent's README).
+DrillStringRig-v1:
+  <<: *rig_v0
+  n_timesteps: 200000
+  env_kwargs: {control_dt: 0.1, torque_max_knm: 16, sensor_delay_ticks: 1, wob_penalty: 1.0}
+  eval_env_kwargs: {}
+  eval_wob_kn: null
+  selection: env-random
+  eval_freq: 25000
+  checkpoint_freq: 25000
+  n_eval_envs: 16

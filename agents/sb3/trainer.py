@@ -268,7 +268,7 @@ def learn_and_save(model, cfg: dict[str, Any], run: RunPaths, callbacks, stop, r
         flush=True,
     )
     stop.install()
-    t0 = time.perf_counter()
+    t0, c0 = time.perf_counter(), time.process_time()
     learn_kw: dict[str, Any] = {} if log_interval is None or log_interval < 1 else {"log_interval": log_interval}
     try:
         model.learn(
@@ -285,8 +285,9 @@ def learn_and_save(model, cfg: dict[str, Any], run: RunPaths, callbacks, stop, r
         return training_failed(exc, model, run, created)
     finally:
         stop.uninstall()
-    wall = time.perf_counter() - t0
-    write_timing(run, cfg["algo"], int(cfg.get("seed") or 0), wall, int(model.num_timesteps) - start, add=True)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    write_timing(run, cfg["algo"], int(cfg.get("seed") or 0), wall, int(model.num_timesteps) - start, add=True,
+                 cpu_s=cpu)
     if stop.stop_requested:
         c = save_checkpoint(model, run.checkpoints)
         why = stop.signal_name or "SIGINT"

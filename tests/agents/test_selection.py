@@ -9,6 +9,7 @@ import json
 import gymnasium as gym
 import numpy as np
 import pytest
+import yaml
 
 import drill_env  # noqa: F401
 from agents import cli as train
@@ -75,3 +76,35 @@ def test_bad_train_split_input_is_one_error_line(tmp_path, capsys, argv, line):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("train.py: error: ") and line in err[0], err
     assert not (tmp_path / "r").exists()
+
+
+def test_rig_v1_section_selects_on_env_random_selection_seeds(tmp_path):
+    """sac.yml [DrillStringRig-v1] (sac_rig_split's config): the best model is scored on the rig's own
+    randomization at selection seeds (contexts differ per seed, inside the rig's ranges); timing.json records
+    the process CPU time beside the wall time."""
+    from drill_env import RIG_V1_ENV_ID
+    from drill_env.presets import RIG_RANDOMIZE
+
+    run = tmp_path / "run"
+    rc = train.main(["--algo", "sac", "--env", RIG_V1_ENV_ID, "--env-kwargs", "t_end=2", "--params",
+                     "learning_starts:100", "--n-timesteps", "800", "--eval-freq", "400", "--eval-episodes", "3",
+                     "--n-eval-envs", "3", "--run-dir", str(run)])
+    assert rc == 0
+    cfg = yaml.safe_load((run / "config.yml").read_text())
+    assert cfg["selection"] == "env-random" and cfg["env_kwargs"]["wob_penalty"] == 1.0
+    best = json.loads((run / "best.json").read_text())
+    from agents.loading import load_agent
+
+    agent = load_agent(run / "best_model.zip")
+    env = gym.make(RIG_V1_ENV_ID, **{**agent.env_kwargs, "t_end": 100.0})
+    js, wobs = [], set()
+    for s in P.SELECTION_SEEDS.seeds(3):
+        tr = run_episode(env, agent.policy, seed=s)
+        js.append(episode_metrics(tr)["J"])
+        wobs.add(float(env.unwrapped.scenario.wob_kn))
+    # the callback ran them on the native vector env (float32 batched inference): equal to ~1e-7, not bitwise
+    assert best["J"] == pytest.approx(float(np.mean(js)), rel=1e-6)
+    lo, hi = RIG_RANDOMIZE["wob_kn"]
+    assert len(wobs) == 3 and all(lo <= w <= hi for w in wobs)
+    timing = json.loads((run / "timing.json").read_text())
+    assert timing["env_steps"] == 800 and 0 < timing["cpu_s"] and 0 < timing["wall_s"]

@@ -24,6 +24,7 @@ ROOT = Path(__file__).resolve().parents[2]
 HYPERPARAMS = ROOT / "agents" / "hyperparams"
 PRETRAINED = ROOT / "agents" / "pretrained"
 FRICTION_DIMS = ("friction_a1", "friction_a2", "friction_beta")
+RIG_IDS = (P.RIG_ID, drill_env.RIG_V1_ENV_ID)  # both draw the rig's randomization (v1 adds the anti-reverse)
 
 
 # --------------------------------------------------------------------------------------------------
@@ -34,7 +35,7 @@ def _randomize(env_id: str, kwargs: dict) -> dict:
     if "randomize" in kwargs:
         r = kwargs["randomize"]
         return P.grid_randomize() if r == P.TRAIN_RANDOMIZE else dict(r or {})
-    return dict(RIG_RANDOMIZE) if env_id == P.RIG_ID else {}
+    return dict(RIG_RANDOMIZE) if env_id in RIG_IDS else {}
 
 
 def _ranged_dim(spec) -> P.Dim:
@@ -349,3 +350,22 @@ def test_the_train_split_has_no_context_leak_while_a_box_over_the_same_ranges_ha
     # CMA-ES on the grid's nodes with friction drawn: grid_env_kwargs adds the friction range on v0
     src = cmaes_sources("split-cmaes", {"algo": "cmaes", "train_scenarios": "train"}, P.V0_ID)[0]
     assert src.dims["initial_rpm"] == g.initial_rpm and src.dims["friction_a1"] == P.Interval(0.85, 1.15)
+
+
+def test_the_rig_train_split_draws_training_seeds_and_selects_on_selection_seeds():
+    """sac.yml [DrillStringRig-v1] (sac_rig_split): training episodes draw the rig's own randomization from the
+    envs' reset seeds seed + i (training seeds), the best model is selected on env-random episodes from selection
+    seeds; neither meets rig-test's reserved block, and the check fails on a config seeded inside it."""
+    section = yaml.safe_load((HYPERPARAMS / "sac.yml").read_text())[drill_env.RIG_V1_ENV_ID]
+    assert section["selection"] == "env-random" and section["env_kwargs"]["wob_penalty"] == 1.0
+    rig_test = P.suite("rig-test")
+    lo, hi = min(c.seed for c in rig_test.cases), max(c.seed for c in rig_test.cases) + 1
+    for seed in (0, 1, 2):
+        train, select = sb3_sources("rig-split", {"algo": "sac", **section, "seed": seed}, drill_env.RIG_V1_ENV_ID)
+        assert train.dims["wob_kn"] == P.Interval(*RIG_RANDOMIZE["wob_kn"])  # the rig's randomization, not nominal
+        assert select.dims["rpm"] == P.Interval(*RIG_RANDOMIZE["rpm"])
+        assert train.seed_spans == ((seed, seed + 8),) and all(s in P.TRAINING_SEEDS for s in train.seed_spans[0])
+        (slo, shi), = select.seed_spans
+        assert P.SELECTION_SEEDS.start <= slo < shi <= P.SELECTION_SEEDS.stop and not (slo < hi and lo < shi)
+        assert P.seed_leaks([train, select]) == [] and P.context_leaks([train, select]) == []
+    assert P.seed_leaks(sb3_sources("late", {"algo": "sac", **section, "seed": lo + 5}, drill_env.RIG_V1_ENV_ID))
