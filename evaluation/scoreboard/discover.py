@@ -9,7 +9,10 @@ from pathlib import Path
 from typing import Any
 
 from agents.rundir import read_timing
-from drill_env import ENV_ID, RIG_ENV_ID
+from drill_env import ENV_ID, RIG_ENV_ID, RIG_V1_ENV_ID
+
+#: The rig ids an agent may be trained on (v1: the drive's anti-reverse); both are rig agents.
+RIG_IDS = (RIG_ENV_ID, RIG_V1_ENV_ID)
 
 #: Where the shipped agents live (one loadable folder each).
 PRETRAINED = Path(__file__).resolve().parents[2] / "agents" / "pretrained"
@@ -24,13 +27,13 @@ class AgentInfo:
     """A saved agent as the scoreboard labels it."""
 
     path: Path
-    trained_on: str  #: env id it was trained on (DrillString-v0 unless its config / folder name says the rig)
+    trained_on: str  #: env id it was trained on (DrillString-v0 unless its config / folder name says a rig id)
     warm_started: bool
     config: dict[str, Any] = field(default_factory=dict)
 
     @property
     def is_rig(self) -> bool:
-        return self.trained_on == RIG_ENV_ID
+        return self.trained_on in RIG_IDS
 
     def label(self, env_id: str) -> str:
         """What the tables add after the agent's name on ``env_id``: warm start, and the env it was trained
@@ -39,7 +42,8 @@ class AgentInfo:
         if self.warm_started:
             tags.append("warm-started")
         if self.trained_on != env_id:
-            tags.append("trained on " + ("rig" if self.is_rig else "v0"))
+            other_rig = self.is_rig and env_id in RIG_IDS  # Rig-v1 agent on a Rig-v0 table: name the id
+            tags.append("trained on " + (self.trained_on if other_rig else "rig" if self.is_rig else "v0"))
         return f" ({', '.join(tags)})" if tags else ""
 
 
@@ -81,9 +85,9 @@ def agent_info(path: str | Path) -> AgentInfo:
     folder = p if p.is_dir() else p.parent
     cfg = _read_config(folder)
     env_id = str(cfg.get("env_id") or (RIG_ENV_ID if folder.name.endswith("_rig") else ENV_ID))
-    if env_id not in (ENV_ID, RIG_ENV_ID):
+    if env_id not in (ENV_ID, *RIG_IDS):
         env_id = ENV_ID
-    if folder.name.endswith("_rig"):
+    if folder.name.endswith("_rig") and env_id not in RIG_IDS:
         env_id = RIG_ENV_ID
     warm = cfg.get("warm_started")
     if not isinstance(warm, bool):
