@@ -218,7 +218,8 @@ def test_labels_and_seed_folders(tmp_path):
     (cfg / "config.yml").write_text("env_id: DrillStringRig-v0\nwarm_started: false\n")
     (cfg / "README.md").write_text("# An agent, warm-started\n")
     assert agent_info(cfg).trained_on == "DrillStringRig-v0" and not agent_info(cfg).warm_started  # config wins
-    (cfg / "config.yml").write_text("env_id: DrillStringRig-v1\nwarm_started: false\n")  # sac_rig_split: the anti-reverse rig
+    # sac_rig_split: trained on the anti-reverse rig
+    (cfg / "config.yml").write_text("env_id: DrillStringRig-v1\nwarm_started: false\n")
     v1 = agent_info(cfg)
     assert v1.trained_on == "DrillStringRig-v1" and v1.is_rig
     assert v1.label("DrillString-v0") == " (trained on rig)"
