@@ -64,6 +64,9 @@ def test_timing_adds_up_over_resumed_sessions(tmp_path):
     write_timing(run, "sac", 3, 10.0, 100)
     write_timing(run, "sac", 3, 5.5, 40, add=True)
     assert read_timing(tmp_path) == {"algo": "sac", "seed": 3, "wall_s": 15.5, "env_steps": 140}
+    write_timing(run, "sac", 3, 10.0, 100, cpu_s=4.0)  # the process CPU time adds up too
+    write_timing(run, "sac", 3, 5.5, 40, add=True, cpu_s=2.5)
+    assert read_timing(tmp_path) == {"algo": "sac", "seed": 3, "wall_s": 15.5, "env_steps": 140, "cpu_s": 6.5}
     write_timing(run, "cmaes", 3, 2.0, 7, generations=1)  # the direct search writes its running totals
     assert read_timing(tmp_path) == {"algo": "cmaes", "seed": 3, "wall_s": 2.0, "env_steps": 7, "generations": 1}
     (tmp_path / "timing.json").write_text("not json")
