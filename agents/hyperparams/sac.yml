@@ -73,8 +73,8 @@ DrillStringRig-v0: &rig_v0
 # (DrillStringRig-v1) with the ROP rule in the reward (wob_penalty 1, as sac_split) and the best model selected on
 # the rig's own randomization at the protocol's selection seeds (selection env-random: 16 episodes from
 # drill_env.protocol.SELECTION_SEEDS, never a rig-test seed). Training episodes draw the rig's randomization
-# from the envs' own reset seeds (seed + i, inside TRAINING_SEEDS). Budget 200k steps: three seeds fit one
-# after the other in this session's compute (see the agent's README).
+# from the envs' own reset seeds (seed + i, inside TRAINING_SEEDS). 200k steps here; the shipped agent was then
+# continued to 300k (train.py --resume <run> -n 300000; see the agent's README).
 DrillStringRig-v1:
   <<: *rig_v0
   n_timesteps: 200000

@@ -1,6 +1,6 @@
 algo: sac
 env_id: DrillStringRig-v1
-seed: 2
+seed: 0
 hyperparams_file: agents/hyperparams/sac.yml
 n_timesteps: 200000
 policy: MlpPolicy
