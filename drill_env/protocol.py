@@ -37,6 +37,8 @@ them): none of them has a v0-test context in its training or selection set, so v
 * `cmaes_rig` (rig): WOB {100, ..., 160} x omega_ref {60, 90, 120}, the rest drawn by the rig's randomization
   (seeds 0-299011, new ones every generation); selected on the same rows.
 * `sac_rig` (rig): the rig's randomization (envs seeded 0-7); selected on the nominal rig at the paper WOBs.
+* `sac_rig_split` (``DrillStringRig-v1``): the rig's randomization (envs seeded 0-7); selected on ``env-random``
+  (16 episodes of the rig's randomization from selection seeds).
 
 So `paper` is in-sample for every v0 agent (its WOBs and 100 rpm are training or selection points), and the
 nominal rig is `sac_rig`'s selection scenario. v0-test differs from every v0 agent's training in its initial
