@@ -78,6 +78,9 @@ def _cmaes_arguments(g) -> None:
                    "(linear policies); default: the YAML's")
     g.add_argument("--checkpoint-every", type=int, metavar="K", help="generations between checkpoints")
     g.add_argument("--max-minutes", type=float, metavar="M", help="stop (with a checkpoint) after M minutes")
+    g.add_argument("--max-cpu-minutes", type=float, metavar="M",
+                   help="stop (with a checkpoint) after M minutes of the process's CPU time (time.process_time; on a "
+                   "shared machine the proxy for wall time on a quiet one); with --max-minutes, whichever comes first")
     g.add_argument("--backend", choices=BACKENDS, default="local", help="where a generation is evaluated")
     g.add_argument("--ray-address", metavar="ADDR", help="Ray cluster to join (default: start a local one)")
     g.add_argument("--ray-cpus", type=int, metavar="N", help="CPUs of the local Ray instance (default: all)")

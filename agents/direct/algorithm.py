@@ -35,7 +35,7 @@ class CMAES:
         self.exit_code: int | None = None  #: of the last learn(): 0 done, 130 stopped by a signal
 
     def learn(self, max_minutes: float | None = None, state: TrainState | None = None,
-              command: str | None = None) -> CMAES:
+              command: str | None = None, max_cpu_minutes: float | None = None) -> CMAES:
         run, cfg = self.run, self.config
         if state is None and run.checkpoints.is_dir():
             state = resume_state(run.checkpoints, warn=lambda m: self.log(f"[cmaes] {m}"))
@@ -55,7 +55,7 @@ class CMAES:
         if command is not None:
             with open(run.command, "a") as fh:
                 fh.write(command + "\n")
-        self.exit_code = trainer.run(max_minutes)
+        self.exit_code = trainer.run(max_minutes, max_cpu_minutes)
         if (run.root / "best_policy.json").is_file():
             self.policy = load_policy_file(run.root)
         return self

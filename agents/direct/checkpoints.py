@@ -103,6 +103,7 @@ class TrainState:
     sel_what: str = ""
     history: list[float] = field(default_factory=list)  #: best-so-far fitness after each generation
     wall_s: float = 0.0  #: training wall time over all invocations
+    cpu_s: float = 0.0  #: training CPU time of the process (time.process_time) over all invocations
     env_steps: int = 0
     restart: int = 0  #: restarts done (:func:`restart_state`)
     large_popsize: int = 0  #: the popsize of the last large-population run (0: the first run's)
@@ -140,11 +141,12 @@ def save_checkpoint(run: RunPaths, snapshot: bytes, generation: int, keep: int) 
     return path
 
 
-def start_params(pcfg: PolicyConfig, init: str, seed: int) -> np.ndarray:
+def start_params(pcfg: PolicyConfig, init: str, seed: int, env_id: str | None = None) -> np.ndarray:
     """Generation 0's mean: :func:`agents.direct.features.initial_params` for zero / pi / dynwob, else the
     parameters of the direct policy at path ``init`` (a warm start from an earlier search), whose policy
     config must equal the run's; ``torque=SRC,wob=SRC`` takes each action's row of Theta from its own source
-    (linear policies; e.g. an earlier search's torque law with the paper's dynamic-WOB law)."""
+    (linear policies; e.g. an earlier search's torque law with the paper's dynamic-WOB law). ``env_id``: the run's
+    env, whose tuned baselines the ``-tuned-env`` inits take."""
     srcs = init_sources(init)
     if srcs is not None:
         if pcfg.policy_class != "linear":
@@ -154,10 +156,10 @@ def start_params(pcfg: PolicyConfig, init: str, seed: int) -> np.ndarray:
             if a not in pcfg.actions:
                 raise CLIError(f"init = {init!r}: the policy has no {a} action (policy.actions {list(pcfg.actions)})")
             i = list(pcfg.actions).index(a)
-            rows[i] = start_params(pcfg, src, seed).reshape(pcfg.n_actions, -1)[i]
+            rows[i] = start_params(pcfg, src, seed, env_id).reshape(pcfg.n_actions, -1)[i]
         return rows.reshape(-1)
     if init in INITS:
-        return initial_params(pcfg, init, seed=seed)
+        return initial_params(pcfg, init, seed=seed, env_id=env_id)
     pol = load_policy_file(init)
     if pol.config.to_dict() != pcfg.to_dict():
         raise CLIError(f"init = {init!r}: its policy config differs from the run's (policy: in the YAML); "
@@ -195,7 +197,7 @@ def _strategy(cfg: dict[str, Any], x0: np.ndarray, sigma0: float, popsize: int |
 
 
 def new_state(cfg: dict[str, Any], pcfg: PolicyConfig) -> TrainState:
-    x0 = start_params(pcfg, cfg["init"], seed=cfg["seed"])
+    x0 = start_params(pcfg, cfg["init"], seed=cfg["seed"], env_id=cfg.get("env_id"))
     es = _strategy(cfg, x0, float(cfg["sigma0"]), cfg["popsize"], int(cfg["seed"]), sigma_stds(cfg, pcfg))
     return TrainState(es, 0, es.opts["randn"].state, large_popsize=int(es.popsize))
 
@@ -220,7 +222,7 @@ def restart_state(st: TrainState, cfg: dict[str, Any], pcfg: PolicyConfig) -> st
         sigma = float(cfg["sigma0"]) * 10.0 ** (-2.0 * u)
     st.small_regime = not large
     x0 = (np.asarray(st.best_params, dtype=np.float64) if cfg["restart_from"] == "best" and st.best_params is not None
-          else start_params(pcfg, cfg["init"], seed=cfg["seed"]))
+          else start_params(pcfg, cfg["init"], seed=cfg["seed"], env_id=cfg.get("env_id")))
     st.es = _strategy(cfg, x0, sigma, popsize, seed, sigma_stds(cfg, pcfg))
     st.rng_state = st.es.opts["randn"].state
     where = "best so far" if cfg["restart_from"] == "best" else "start"

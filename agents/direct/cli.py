@@ -70,9 +70,11 @@ def check_run_dir(root: Path) -> None:
 
 def train(args, log=print) -> int:
     run, cfg, state = open_run(args)
-    if args.max_minutes is not None and not (math.isfinite(args.max_minutes) and args.max_minutes > 0):
-        raise CLIError(f"--max-minutes = {args.max_minutes} is out of range; allowed: number > 0")
+    for flag, v in (("--max-minutes", args.max_minutes), ("--max-cpu-minutes", args.max_cpu_minutes)):
+        if v is not None and not (math.isfinite(v) and v > 0):
+            raise CLIError(f"{flag} = {v} is out of range; allowed: number > 0")
     if args.backend != "ray" and (args.ray_address or args.ray_cpus):
         raise CLIError("--ray-address / --ray-cpus need --backend ray")
     algo = CMAES(cfg, run.root, args.backend, args.ray_address, args.ray_cpus, log=log)
-    return algo.learn(args.max_minutes, state=state, command=args.command).exit_code
+    return algo.learn(args.max_minutes, state=state, command=args.command,
+                      max_cpu_minutes=args.max_cpu_minutes).exit_code

@@ -17,6 +17,7 @@ from agents.config import (
 )
 from agents.direct.features import INITS, PolicyConfig
 from agents.direct.policy import policy_file
+from agents.rundir import numbered_files
 from drill_env.cli import CLIError
 from drill_env.files import display_path
 from drill_env.protocol import SELECTIONS, TRAIN_RANDOMIZE, TRAINING_GRID, V0_ID, selection_cases
@@ -28,6 +29,9 @@ CKPT_RE = re.compile(r"^cma_gen_(\d+)\.pkl$")
 CKPT_FORMAT = "drill_env.cmaes_checkpoint/1"
 MEAN_POLICY_FILE = "mean_policy.json"
 PROGRESS_FILE = "progress.csv"
+#: A run's snapshots of best_policy.json (``gen_<G>.json``, :meth:`agents.direct.trainer.Trainer._snapshot`).
+SNAPSHOT_DIR = "snapshots"
+SNAPSHOT_RE = re.compile(r"^gen_(\d+)\.json$")
 #: The trainer's config keys (a hyperparameter YAML section, ``--params``) and their defaults.
 DEFAULTS: dict[str, Any] = {
     "generations": 100,
@@ -67,6 +71,11 @@ DEFAULTS: dict[str, Any] = {
     "fitness": "mean",
 }
 PENALTY_KEYS = ("torque_rate", "wob_rate", "rop_shortfall", "rop_floor")
+
+
+def snapshot_files(run_dir: str | Path) -> list[tuple[int, Path]]:
+    """The snapshots of a cmaes run folder as (generations, path), oldest first (empty without any)."""
+    return numbered_files(Path(run_dir) / SNAPSHOT_DIR, SNAPSHOT_RE)[::-1]
 
 
 class Interrupted(Exception):

@@ -36,7 +36,12 @@ WOB_ref.
 ``pi`` (Theta reproduces the paper's Table 3 PI, eq. 3, with the same sample-and-hold correction as
 :class:`baselines.PIPolicy`: generation 0 of the search is the baseline -- a *warm start*), ``dynwob``
 (likewise the paper's PI with dynamic WOB, eq. 4, section 4.3); ``pi-tuned`` / ``dynwob-tuned`` the same
-structure with the tuned baselines' gains at each paper WOB (:func:`baselines.tuning.tune`, 100 rpm). With
+structure with the tuned baselines' gains at each paper WOB (:func:`baselines.tuning.tune`, 100 rpm);
+``pi-tuned-env`` / ``dynwob-tuned-env`` with the gains ``evaluate.py``'s ``pi-tuned`` / ``dynwob-tuned`` have on
+the run's env at each paper WOB (its nominal scenario at 100 rpm from 70 rpm, 100 s, no randomization:
+:mod:`baselines.env_tuning`, which on the rig -- noise, delay -- re-tunes them through the env; on v0 the same gains
+as ``-tuned``). On the rig that start is the baseline's gains, not the baseline itself: the direct policy has no
+delay compensation. With
 ``schedule_wob="hat"`` on the paper
 WOBs the warm start is exactly the baseline at each paper WOB; with "linear" its gains are the
 least-squares line through the paper's gains (the per-WOB baseline only approximately). The MLP's first
@@ -72,7 +77,7 @@ ACTIONS = ("torque", "wob")
 SQUASHES = ("clip", "tanh")
 SCHEDULE_WOB = ("none", "linear", "hat")
 SCHEDULE_RPM = ("none", "linear")
-INITS = ("zero", "pi", "dynwob", "pi-tuned", "dynwob-tuned")
+INITS = ("zero", "pi", "dynwob", "pi-tuned", "dynwob-tuned", "pi-tuned-env", "dynwob-tuned-env")
 #: Centre and half-width of the schedule variables s_W (kN) and s_w (rpm).
 WOB_CENTER_KN, WOB_HALF_KN = 130.0, 30.0
 RPM_CENTER, RPM_HALF = 100.0, 20.0
@@ -442,12 +447,35 @@ def forward(cfg: PolicyConfig, params: np.ndarray, obs: np.ndarray, hist: Histor
 # initialisation
 
 
-def _paper_gain_curves(init: str, cfg: PolicyConfig | None = None
+def _env_tuned(env_id: str, wobs: list[float], dynamic: bool, cfg: PolicyConfig | None) -> list:
+    """The tuned baseline's gains (``.kp``, ``.ki``, ``.kw``) on ``env_id``'s nominal scenario at each WOB of
+    ``wobs``, 100 rpm from 70 rpm, 100 s, as ``evaluate.py`` builds ``pi-tuned`` / ``dynwob-tuned`` there (cached)."""
+    import gymnasium as gym
+
+    import drill_env  # noqa: F401 -- registers the ids
+    from baselines.env_tuning import tuned_dynwob, tuned_pi
+
+    kw = {} if cfg is None else {"torque_max_knm": cfg.torque_max_knm, "wob_offset_frac": cfg.wob_offset_frac}
+    out = []
+    for w in wobs:
+        env = gym.make(env_id, wob_kn=w, rpm=100.0, initial_rpm=70.0, t_end=100.0, randomize=None, **kw)
+        try:
+            out.append((tuned_dynwob if dynamic else tuned_pi)(env).tuning)
+        finally:
+            env.close()
+    return out
+
+
+def _paper_gain_curves(init: str, cfg: PolicyConfig | None = None, env_id: str | None = None
                        ) -> tuple[list[float], list[float], list[float], list[float]]:
     """(WOBs kN, K_p N m s, K_i N m, K_w kN s/rad) of the baseline ``init`` at the paper WOBs: the paper's ("pi",
     "dynwob") or the tuned ones ("pi-tuned", "dynwob-tuned": :func:`baselines.tuning.tune` at each paper WOB,
     100 rpm from 70 rpm, eq. (6), ideal actuation -- ``DrillString-v0``'s nominal cases; cached on disk)."""
     wobs = [100.0, 120.0, 140.0, 160.0]
+    if init.endswith("-tuned-env"):
+        dyn = init.startswith("dynwob")
+        g = _env_tuned(env_id or "DrillString-v0", wobs, dyn, cfg)
+        return wobs, [x.kp for x in g], [x.ki for x in g], [x.kw if dyn else 0.0 for x in g]
     if init.endswith("-tuned"):
         from baselines.tuning import tune
 
@@ -460,8 +488,9 @@ def _paper_gain_curves(init: str, cfg: PolicyConfig | None = None
     return wobs, [x["kp"] for x in g], [x["ki"] for x in g], [x["kw"] for x in g]
 
 
-def initial_params(cfg: PolicyConfig, init: str = "pi", seed: int = 0) -> np.ndarray:
-    """The starting parameter vector (see the module docstring): ``zero``, ``pi`` or ``dynwob``."""
+def initial_params(cfg: PolicyConfig, init: str = "pi", seed: int = 0, env_id: str | None = None) -> np.ndarray:
+    """The starting parameter vector (see the module docstring), one of :data:`INITS`; ``env_id`` is the env
+    whose tuned baselines the ``-tuned-env`` inits take (default ``DrillString-v0``)."""
     if init not in INITS:
         raise ValueError(f"init = {init!r} is not allowed; allowed: {', '.join(INITS)}")
     p = np.zeros(cfg.n_params)
@@ -477,7 +506,7 @@ def initial_params(cfg: PolicyConfig, init: str = "pi", seed: int = 0) -> np.nda
     dynamic = init.startswith("dynwob")
     if dynamic and "wob" not in cfg.actions:
         raise ValueError(f"init = {init!r} needs the wob action (policy.actions [torque, wob])")
-    wobs, kp, ki, kw = _paper_gain_curves(init, cfg)
+    wobs, kp, ki, kw = _paper_gain_curves(init, cfg, env_id)
     tmax = cfg.torque_max_knm * 1e3
     # per unit of gain, the feature coefficients: u0 = -1 + 2 K_p e_w / T_max + 2 K_i e_th / T_max
     curves = {

@@ -49,9 +49,14 @@ candidate so far; in runs older than issue 21 the ``J_best_so_far`` column held 
 generation), ``checkpoints/cma_gen_<G>.pkl`` (the pickled ``CMAEvolutionStrategy``, the generation count, the state
 of its random generator (:class:`SeededRandn`, seeded with ``--seed``), the best so far; every ``checkpoint_every``
 generations and on every stop), ``best_policy.json`` (the best candidate seen: the policy file that
-``evaluate.py`` loads), ``mean_policy.json`` (the distribution mean at the last checkpoint), ``best.json``.
+``evaluate.py`` loads), ``mean_policy.json`` (the distribution mean at the last checkpoint), ``best.json``,
+``snapshots/gen_<G>.json`` (``best_policy.json`` each time it changes, after G generations, with the run's wall
+time, process CPU time and env steps then under ``snapshot``: what :mod:`evaluation.time_to_beat` scores post hoc
+on a suite).
 
-**Stopping.** After ``generations`` generations; ``--max-minutes`` of wall time in this invocation;
+**Stopping.** After ``generations`` generations; ``--max-minutes`` of wall time or ``--max-cpu-minutes`` of the
+process's CPU time (``time.process_time``: on a shared machine, the proxy for wall time on a quiet one) in this
+invocation;
 ``plateau_generations`` generations without an improvement of the best fitness by ``plateau_tol``; or
 cma's own termination criteria. SIGINT (Ctrl-C) and SIGTERM abort the running generation and write a
 checkpoint of the state before it (``--resume`` re-runs it identically); exit code 130. A second signal
@@ -72,10 +77,12 @@ from agents.direct.config import (
     ALGO,
     MEAN_POLICY_FILE,
     PROGRESS_FILE,
+    SNAPSHOT_DIR,
     Interrupted,
     policy_config,
     scenarios_of,
     selection_scenarios,
+    snapshot_files,
 )
 from agents.direct.evaluator import BatchEvaluator, EvalResult, EvalSpec, RayEvaluator
 from agents.direct.policy import RUN_POLICY_FILE, DirectPolicy
@@ -148,6 +155,7 @@ class Trainer:
             self.evaluator = BatchEvaluator(self.spec)
         self.stop = StopFlag()
         self.writer = None
+        self._last_snapshot: bytes | None = None  # the parameters of the newest snapshot (None: not read yet)
 
     # ---- outputs
 
@@ -173,10 +181,11 @@ class Trainer:
             return
         from agents.direct.checkpoints import start_params
 
-        x0 = start_params(self.pcfg, self.cfg["init"], seed=self.cfg["seed"])
-        t0 = time.perf_counter()
+        x0 = start_params(self.pcfg, self.cfg["init"], seed=self.cfg["seed"], env_id=self.cfg.get("env_id"))
+        t0, c0 = time.perf_counter(), time.process_time()
         res = self.evaluator.evaluate(x0[None], seeds_for(self.cfg, 0, len(self.scenarios)), stop=self.stop)
         st.wall_s += time.perf_counter() - t0
+        st.cpu_s += time.process_time() - c0
         st.env_steps += res.env_steps
         st.fitness_ref = [max(float(v), 1e-3) for v in (res.J + res.penalty)[0]]
         self.log(f"[cmaes] fitness relative to the start ({self.cfg['init']}): its mean J + penalties "
@@ -216,6 +225,7 @@ class Trainer:
         row["restart"] = self.state.restart
         row["popsize"] = pop
         row["wall_s"] = self.state.wall_s
+        row["cpu_s"] = self.state.cpu_s
         row["gen_wall_s"] = wall
         row["env_steps"] = self.state.env_steps
         row["env_steps_per_s"] = res.env_steps / max(wall, 1e-9)
@@ -259,9 +269,10 @@ class Trainer:
         """Score ``candidates`` ((what, params)) on the selection set; keep the lowest selection fitness in the
         state. Interrupted propagates (the generation is re-run on resume)."""
         st = self.state
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         res = self.sel_evaluator.evaluate(np.vstack([p for _, p in candidates]), self.sel_seeds, stop=self.stop)
         st.wall_s += time.perf_counter() - t0  # selection is part of the training's wall time
+        st.cpu_s += time.process_time() - c0
         st.env_steps += res.env_steps
         fit = res.fitness
         for i, (what, params) in enumerate(candidates):
@@ -269,6 +280,29 @@ class Trainer:
                 st.sel_fitness, st.sel_params = float(fit[i]), params.copy()
                 st.sel_J, st.sel_generation, st.sel_what = [float(j) for j in res.J[i]], st.generation, what
         return {"selection_fitness_best": float(fit.min()), "selection_fitness_best_so_far": st.sel_fitness}
+
+    def _snapshot(self, pol: DirectPolicy) -> None:
+        """``snapshots/gen_<G>.json``: the policy ``best_policy.json`` now holds, when it differs from the last
+        snapshot, with the run's clock (``snapshot``: generations, wall_s, cpu_s, env_steps) -- what
+        :mod:`evaluation.time_to_beat` scores post hoc."""
+        st = self.state
+        if self._last_snapshot is None:
+            found = snapshot_files(self.run_paths.root)
+            self._last_snapshot = DirectPolicy.load(found[-1][1]).params.tobytes() if found else b""
+        if pol.params.tobytes() == self._last_snapshot:
+            return
+        folder = self.run_paths.root / SNAPSHOT_DIR
+        folder.mkdir(exist_ok=True)
+        clock = {"generation": st.generation, "wall_s": st.wall_s, "cpu_s": st.cpu_s, "env_steps": st.env_steps}
+        DirectPolicy(pol.config, pol.params, {**pol.meta, "snapshot": clock}).save(
+            folder / f"gen_{st.generation:05d}.json")
+        self._last_snapshot = pol.params.tobytes()
+
+    def _trim_snapshots(self) -> None:
+        """On resume: drop snapshots of generations after the checkpoint (they are run again)."""
+        for g, path in snapshot_files(self.run_paths.root):
+            if g > self.state.generation:
+                path.unlink(missing_ok=True)
 
     def _save_best(self) -> None:
         st = self.state
@@ -278,7 +312,9 @@ class Trainer:
                                   f"generation {st.sel_generation}"),
                     "selection": self.cfg["selection"], "selection_fitness": st.sel_fitness,
                     "selection_seeds": [int(self.sel_seeds[0]), int(self.sel_seeds[-1])]}
-            DirectPolicy(self.pcfg, st.sel_params, meta).save(self.run_paths.root / RUN_POLICY_FILE)
+            pol = DirectPolicy(self.pcfg, st.sel_params, meta)
+            pol.save(self.run_paths.root / RUN_POLICY_FILE)
+            self._snapshot(pol)
             best = {"generation": st.sel_generation, "selection": self.cfg["selection"],
                     "selection_fitness": st.sel_fitness, "selection_J_mean": float(np.mean(st.sel_J)),
                     "what": st.sel_what, "train_best": {"generation": st.best_generation, "fitness": st.best_fitness}}
@@ -288,7 +324,9 @@ class Trainer:
             return
         meta = policy_meta(self.cfg, self.scenarios, st.best_generation, st.best_fitness, st.best_J,
                            f"best of the run: the {st.best_what or 'candidate'} of generation {st.best_generation}")
-        DirectPolicy(self.pcfg, st.best_params, meta).save(self.run_paths.root / RUN_POLICY_FILE)
+        pol = DirectPolicy(self.pcfg, st.best_params, meta)
+        pol.save(self.run_paths.root / RUN_POLICY_FILE)
+        self._snapshot(pol)
         best = {"generation": st.best_generation, "fitness": st.best_fitness,
                 "J_mean": float(np.mean(st.best_J)), "train_J": meta["train_J"]}
         _atomic_write(self.run_paths.best_json, (json.dumps(best, indent=1) + "\n").encode())
@@ -300,7 +338,7 @@ class Trainer:
 
     # ---- the loop
 
-    def run(self, max_minutes: float | None = None) -> int:
+    def run(self, max_minutes: float | None = None, max_cpu_minutes: float | None = None) -> int:
         st, cfg = self.state, self.cfg
         total = int(cfg["generations"])
         if st.generation >= total:
@@ -308,6 +346,7 @@ class Trainer:
                      f"nothing to do")
             return 0
         self._trim_progress()
+        self._trim_snapshots()
         pop = st.es.popsize
         rows = (pop + int(cfg["eval_mean"])) * len(self.scenarios)
         self.log(f"[cmaes] {cfg['env_id']} {json.dumps(cfg['env_kwargs'])}: {self.pcfg.policy_class} policy, "
@@ -315,7 +354,7 @@ class Trainer:
                  f"{rows} rows per generation ({self.backend}), init {cfg['init']}"
                  f"{' (warm-started)' if cfg['init'] != 'zero' else ''}; generations {st.generation}..{total} "
                  f"-> {self.run_paths.root}")
-        t_start = time.perf_counter()
+        t_start, c_start = time.perf_counter(), time.process_time()
         self.stop.install()
         snapshot, snap_gen = st.dumps(), st.generation
         reason = "done"
@@ -326,7 +365,7 @@ class Trainer:
                 reason = "interrupted"
                 total = st.generation  # (no generation is run)
             while st.generation < total:
-                t0 = time.perf_counter()
+                t0, c0 = time.perf_counter(), time.process_time()
                 X = np.asarray(st.es.ask(), dtype=np.float64)
                 batch = np.vstack([X, np.asarray(st.es.mean, dtype=np.float64)[None]]) if cfg["eval_mean"] else X
                 try:
@@ -359,6 +398,7 @@ class Trainer:
                         break
                 wall = time.perf_counter() - t0
                 st.wall_s += wall
+                st.cpu_s += time.process_time() - c0
                 st.env_steps += res.env_steps
                 st.history.append(st.best_fitness)
                 row = self._log_generation(st.generation + 1, res, pop, float(st.es.sigma), wall, paper)
@@ -387,7 +427,7 @@ class Trainer:
                     save_checkpoint(self.run_paths, snapshot, st.generation, int(cfg["keep_checkpoints"]))
                     self._save_mean()
                     write_timing(self.run_paths, ALGO, int(cfg["seed"]), st.wall_s, st.env_steps,
-                                 generations=st.generation)
+                                 generations=st.generation, cpu_s=st.cpu_s)
                 mp = f", mean policy J {100 * row['J_mean_policy']:.2f} %" if "J_mean_policy" in row else ""
                 self.log(f"[cmaes] gen {st.generation}/{total}: fitness best {100 * row['fitness_best']:.2f} %, "
                          f"pop mean {100 * row['fitness_mean']:.2f} %{mp}, best so far: fitness "
@@ -403,6 +443,9 @@ class Trainer:
                     break
                 if max_minutes is not None and time.perf_counter() - t_start > 60.0 * max_minutes:
                     reason = "budget"
+                    break
+                if max_cpu_minutes is not None and time.process_time() - c_start > 60.0 * max_cpu_minutes:
+                    reason = "CPU budget"
                     break
                 pg = int(cfg["plateau_generations"])
                 since = st.generation - st.restart_generation
@@ -440,7 +483,7 @@ class Trainer:
                      f"{ck} saved; {best}; continue with: python train.py --resume {self.run_paths.root}")
             return EXIT_INTERRUPTED
         self.log(f"[cmaes] {reason}: {st.generation} generations, {wall:.0f} s in this run ({st.wall_s:.0f} s of "
-                 f"evaluation in all), {st.env_steps} env steps; {best}; policy "
+                 f"evaluation in all, {st.cpu_s:.0f} s of process CPU), {st.env_steps} env steps; {best}; policy "
                  f"{self.run_paths.root / RUN_POLICY_FILE}")
         return 0
 

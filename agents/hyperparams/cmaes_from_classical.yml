@@ -48,3 +48,41 @@ DrillString-v0:
   record_paper: true
   checkpoint_every: 1
   keep_checkpoints: 2
+# The rig (issue 16 item 4, issue 20 item 4): the same search on DrillStringRig-v1 (the drive's anti-reverse) --
+# python train.py --algo cmaes --env DrillStringRig-v1 --hyperparams agents/hyperparams/cmaes_from_classical.yml
+# --seed S --max-minutes 10 --params selection=env-random selection_every=5. What differs from v0:
+# * init dynwob-tuned-env: the gains of evaluate.py's dynwob-tuned on the nominal rig at each paper WOB (100 rpm,
+#   kernel search then the search through the env, which sees the lags, noise, delay and anti-reverse; cached);
+#   the direct policy has no delay compensation, so generation 0 is near that baseline, not exactly it;
+# * the training grid's 48 nodes with the rig's own randomization of the rest (friction, actuator lags) drawn from
+#   each training reset seed (0-47, common random numbers across generations); selection (--params) on the rig's
+#   own randomization from the protocol's selection seeds;
+# * no paper record (the rig's paper cases would be randomized draws; the suite tool scores the snapshots).
+DrillStringRig-v1:
+  generations: 100000
+  popsize: 8
+  sigma0: 0.01
+  cma_options: {CMA_diagonal: true}
+  init: dynwob-tuned-env
+  restarts: 4
+  incpopsize: 2
+  restart_from: best
+  plateau_generations: 12
+  plateau_tol: 1.0e-4
+  policy:
+    class: linear
+    actions: [torque, wob]
+    string_torque: true
+    speed_lags_s: [0.5, 1.0, 1.5, 2.0]
+    startup_tau_s: [1.0, 3.0]
+    schedule_wob: hat
+    wob_knots_kn: [100, 120, 140, 160]
+    schedule_rpm: linear
+  train_scenarios: train
+  env_kwargs: {t_end: 30}
+  sigma_scale: {bias: 5, startup: 5, string_torque: 3}
+  penalties: {torque_rate: 0.0, wob_rate: 0.0, rop_shortfall: 3.0, rop_floor: 0.93}
+  fitness: relative
+  record_paper: false
+  checkpoint_every: 1
+  keep_checkpoints: 2
