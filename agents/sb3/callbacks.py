@@ -88,19 +88,27 @@ class PaperEvalCallback(BaseCallback):
     def _on_training_start(self) -> None:
         self._last_eval = self.num_timesteps
         self._load_history(self.num_timesteps)
-        self._t0 = time.perf_counter()
-        self._wall_before = 0.0  # training wall time of earlier sessions of this run (timing.json)
+        self._t0, self._c0 = time.perf_counter(), time.process_time()
+        self._wall_before = self._cpu_before = 0.0  # training wall / CPU time of earlier sessions (timing.json)
+        timing = read_timing(self.run.root) or {}
         try:
-            self._wall_before = float((read_timing(self.run.root) or {}).get("wall_s", 0.0))
+            self._wall_before = float(timing.get("wall_s", 0.0))
+            self._cpu_before = float(timing.get("cpu_s", 0.0))
         except (ValueError, TypeError):
             pass
 
     def _log_progress(self, m: dict[str, float]) -> None:
-        """One row of ``eval_progress.csv``: env steps, training wall time so far (s, evaluations included)
-        and J per evaluation WOB -- what benchmarks/bench_train.py reads for the time to beat the baselines."""
+        """One row of ``eval_progress.csv``: env steps, training wall time so far (s, evaluations included), J and
+        ROP ratio of the evaluation, J and ROP ratio per evaluation WOB (``J_<W>kN``, ``rop_<W>kN``: the equal-ROP
+        rule of :func:`evaluation.time_to_beat.first_beat`) and the process CPU time so far (``train_cpu_s``) --
+        what benchmarks/bench_train.py reads for the time to beat the baselines. (Runs older than the ROP and CPU
+        columns have J only.)"""
         row = {"num_timesteps": int(self.num_timesteps),
                "train_wall_s": self._wall_before + time.perf_counter() - getattr(self, "_t0", time.perf_counter()),
-               "J": m["J"], **{f"J_{w:g}kN": m[f"J_{w:g}kN"] for w in self.wob_kn}}
+               "J": m["J"], **{f"J_{w:g}kN": m[f"J_{w:g}kN"] for w in self.wob_kn},
+               "rop_ratio": m["rop_ratio"], **{f"rop_{w:g}kN": m[f"rop_{w:g}kN"] for w in self.wob_kn},
+               "train_cpu_s": getattr(self, "_cpu_before", 0.0) + time.process_time()
+               - getattr(self, "_c0", time.process_time())}
         append_csv_row(self.run.root / EVAL_PROGRESS_FILE, row)
 
     def _load_history(self, upto: int) -> None:
@@ -160,15 +168,16 @@ class PaperEvalCallback(BaseCallback):
         return {k: float(np.mean([m[k] for m in ms])) for k in METRIC_NAMES}, trajs
 
     def evaluate(self) -> dict[str, float]:
-        """Metrics on the paper scenario, plus ``J_<W>kN`` and ``J_mean`` over ``wob_kn`` if given, and the
-        episodes' returns (``mean_reward``, ``std_reward``, ``mean_ep_length``, ``returns``, ``lengths``)."""
+        """Metrics on the paper scenario, plus ``J_<W>kN``, ``rop_<W>kN`` and ``J_mean`` over ``wob_kn`` if given, and
+        the episodes' returns (``mean_reward``, ``std_reward``, ``mean_ep_length``, ``returns``, ``lengths``)."""
         m, trajs = self._evaluate_at(self.paper_wob_kn)
         returns = [float(np.sum(tr["reward"])) for tr in trajs]
         lengths = [len(tr["reward"]) for tr in trajs]
         if self.wob_kn:
             js = []
             for w in self.wob_kn:
-                j = m["J"] if w == self.paper_wob_kn else self._evaluate_at(w)[0]["J"]
+                mw = m if w == self.paper_wob_kn else self._evaluate_at(w)[0]
+                j, m[f"rop_{w:g}kN"] = mw["J"], mw["rop_ratio"]
                 m[f"J_{w:g}kN"] = j
                 js.append(j)
             m["J_mean"] = float(np.mean(js))

@@ -430,3 +430,85 @@ def test_relative_fitness_is_the_mean_ratio_to_the_start(tmp_path):
     best = BatchEvaluator(spec).evaluate(st.best_params, [0, 1])
     assert st.best_fitness == pytest.approx(float(np.mean((best.J + best.penalty)[0] / np.array(st.fitness_ref))),
                                             rel=1e-12)
+
+
+def test_snapshots_follow_best_policy_with_the_runs_clock(tmp_path):
+    """snapshots/gen_<G>.json: best_policy.json each time it changes, with the run's wall / CPU time and env steps
+    then; the newest is the final best_policy.json; CPU time is in progress.csv and timing.json."""
+    import csv
+
+    from agents.direct.config import snapshot_files
+
+    run = tmp_path / "run"
+    assert tiny_run(run, 4) == 0
+    snaps = snapshot_files(run)
+    assert snaps and [g for g, _ in snaps] == sorted(g for g, _ in snaps)
+    clocks = [json.loads(p.read_text())["snapshot"] for _, p in snaps]
+    assert [c["generation"] for c in clocks] == [g for g, _ in snaps]
+    assert all(c["cpu_s"] > 0 and c["wall_s"] > 0 and c["env_steps"] > 0 for c in clocks)
+    assert all(a["wall_s"] < b["wall_s"] and a["cpu_s"] < b["cpu_s"] for a, b in zip(clocks, clocks[1:], strict=False))
+    params = [DirectPolicy.load(p).params for _, p in snaps]
+    assert all(not np.array_equal(a, b) for a, b in zip(params, params[1:], strict=False))  # only on a change
+    np.testing.assert_array_equal(params[-1], DirectPolicy.load(run / "best_policy.json").params)
+    assert load_agent(snaps[0][1]).algo == "cmaes"  # loadable by evaluate.py
+    with open(run / "progress.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    cpu = [float(r["cpu_s"]) for r in rows]
+    assert all(0 < a < b for a, b in zip(cpu, cpu[1:], strict=False))
+    timing = json.loads((run / "timing.json").read_text())
+    assert timing["cpu_s"] == pytest.approx(cpu[-1]) and timing["cpu_s"] <= timing["wall_s"] * 2 + 1
+
+
+def test_resume_drops_snapshots_after_the_checkpoint(tmp_path):
+    from agents.direct.config import SNAPSHOT_DIR, snapshot_files
+
+    run = tmp_path / "run"
+    assert tiny_run(run, 2) == 0
+    stale = run / SNAPSHOT_DIR / "gen_00009.json"  # as if written by generations lost with their checkpoint
+    stale.write_text(snapshot_files(run)[-1][1].read_text())
+    assert train.main(["--resume", str(run), "--generations", "3"]) == 0
+    assert not stale.exists() and max(g for g, _ in snapshot_files(run)) <= 3
+
+
+def test_max_cpu_minutes_stops_the_run(tmp_path, capsys):
+    """--max-cpu-minutes: a budget of the process's CPU time (checked after each generation, like --max-minutes)."""
+    run = tmp_path / "run"
+    assert tiny_run(run, 50, "--max-cpu-minutes", "1e-6") == 0
+    out = capsys.readouterr().out
+    assert "[cmaes] CPU budget: 1 generations" in out
+    assert tiny_run(tmp_path / "bad", 2, "--max-cpu-minutes", "0") == 2
+    assert capsys.readouterr().err.strip() == "train.py: error: --max-cpu-minutes = 0.0 is out of range; allowed: " \
+        "number > 0"
+
+
+def test_env_tuned_warm_start_takes_the_envs_tuned_gains(monkeypatch):
+    """init dynwob-tuned-env: the gains of evaluate.py's dynwob-tuned on the run's env at each paper WOB (its
+    nominal scenario, 100 rpm, 100 s, no randomization; baselines.env_tuning, replaced here by fixed gains)."""
+    from types import SimpleNamespace
+
+    import baselines.env_tuning
+
+    seen = []
+    gains = {100.0: (600.0, 250.0, 4.5), 120.0: (560.0, 200.0, 3.5), 140.0: (470.0, 170.0, 4.0),
+             160.0: (560.0, 125.0, 1.5)}
+
+    def fake(env, **kw):
+        c = env.unwrapped.config
+        seen.append((env.spec.id, c.wob_kn, c.rpm, c.initial_rpm, c.t_end, c.randomize))
+        return SimpleNamespace(tuning=SimpleNamespace(kp=gains[c.wob_kn][0], ki=gains[c.wob_kn][1],
+                                                      kw=gains[c.wob_kn][2]))
+
+    monkeypatch.setattr(baselines.env_tuning, "tuned_dynwob", fake)
+    cfg = PolicyConfig(schedule_wob="hat")
+    x = initial_params(cfg, "dynwob-tuned-env", env_id="DrillStringRig-v1")
+    assert [s[:5] for s in seen] == [("DrillStringRig-v1", w, 100.0, 70.0, 100.0) for w in gains]
+    assert all(not s[5] for s in seen)
+    import baselines.tuning
+
+    monkeypatch.setattr(baselines.tuning, "tune", lambda wob_kn, rpm, dynamic, **kw: SimpleNamespace(
+        kp=gains[wob_kn][0], ki=gains[wob_kn][1], kw=gains[wob_kn][2]))
+    np.testing.assert_array_equal(x, initial_params(cfg, "dynwob-tuned"))  # the same gains, the same start
+    other = {**gains, 120.0: (1.0, 1.0, 1.0)}
+    monkeypatch.setattr(baselines.tuning, "tune", lambda wob_kn, rpm, dynamic, **kw: SimpleNamespace(
+        kp=other[wob_kn][0], ki=other[wob_kn][1], kw=other[wob_kn][2]))
+    assert not np.array_equal(x, initial_params(cfg, "dynwob-tuned"))
