@@ -90,3 +90,120 @@ def test_cmaes_paper_record_is_read(tmp_path):
     p = read_progress(run)
     assert p.source == "progress.csv (paper record)" and sorted(p.J) == [100.0, 120.0, 140.0, 160.0]
     assert p.rop is not None and all(0.0 < r[0] < 2.0 for r in p.rop.values()) and len(p.wall_s) == 2
+
+
+def test_old_sb3_records_have_no_rop_and_new_ones_do(tmp_path):
+    """eval_progress.csv without rop_<W>kN (runs before issue 20 item 4) reads with rop None; a tiny SAC run's
+    records carry the per-WOB ROP ratio and the CPU time, so the equal-ROP rule applies to them."""
+    from agents import cli as train
+    from tests.agents.test_train import tiny_args
+
+    with open(tmp_path / "eval_progress.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=["num_timesteps", "train_wall_s", "J", "J_100kN", "J_120kN"])
+        w.writeheader()
+        w.writerow({"num_timesteps": 20, "train_wall_s": 6.0, "J": 0.1, "J_100kN": 0.04, "J_120kN": 0.03})
+    (tmp_path / "config.yml").write_text("algo: sac\n")
+    assert read_progress(tmp_path, wobs=(100.0, 120.0)).rop is None
+    run = tmp_path / "sac"
+    assert train.main(tiny_args("sac", run, timesteps=130)) == 0
+    with open(run / "eval_progress.csv", newline="") as fh:
+        rows = list(csv.DictReader(fh))
+    assert rows and all(f"rop_{w}kN" in rows[0] for w in (100, 120, 140, 160)) and "train_cpu_s" in rows[0]
+    assert 0.0 < float(rows[0]["train_cpu_s"]) and 0.0 < float(rows[0]["rop_100kN"]) < 2.0
+    p = read_progress(run)
+    assert p.rop is not None and p.rop[120.0][0] == pytest.approx(float(rows[0]["rop_120kN"]))
+    lo = {w: 10.0 for w in p.J}
+    assert first_beat(p, lo, {w: 0.0 for w in p.J}) is not None
+    assert first_beat(p, lo, {w: 2.0 for w in p.J}) is None  # the ROP condition is applied
+
+
+def test_sb3_checkpoints_are_timed_from_the_eval_records(tmp_path):
+    from evaluation.time_to_beat import snapshots, thin
+
+    (tmp_path / "checkpoints").mkdir()
+    for n in (100, 300):
+        (tmp_path / "checkpoints" / f"ckpt_{n}_steps.zip").write_bytes(b"")
+    (tmp_path / "eval_progress.csv").write_text("num_timesteps,train_wall_s,J,train_cpu_s\n"
+                                                "50,10.0,0.1,4.0\n150,30.0,0.1,8.0\n300,60.0,0.1,20.0\n")
+    s = snapshots(tmp_path)
+    assert [x.label for x in s] == ["100 steps", "300 steps"]
+    assert [x.wall_s for x in s] == [20.0, 60.0] and [x.cpu_s for x in s] == [6.0, 20.0]
+    assert [x.env_steps for x in s] == [100, 300]
+    assert [x.label for x in thin(s * 3, 2)] == ["100 steps", "300 steps"]
+    assert len(thin(s, None)) == 2
+    with pytest.raises(ValueError, match="no snapshots"):
+        snapshots(tmp_path / "checkpoints")
+
+
+def _rows(policy, js, rops):
+    from evaluation.run import COST_NAMES
+
+    extra = {k: 0.0 for k in (*COST_NAMES, "J_start", "J_steady", "J_start_share", "min_table_rpm")}
+    return [{"policy": policy, "case": f"c{i}", "block": "context", "seed": i, "J": j, "rop_ratio": r, **extra}
+            for i, (j, r) in enumerate(zip(js, rops, strict=True))]
+
+
+def test_suite_time_to_beat_finds_the_first_snapshot_that_wins_every_case(tmp_path, monkeypatch):
+    """Per rival, the first snapshot (in training order) that wins every case by the equal-ROP rule; a snapshot
+    that is lower on J but drills slower does not count; 'never' names the run's budget."""
+    import evaluation.plan
+    import evaluation.suites
+    import evaluation.time_to_beat as ttb
+    from evaluation.plan import PolicySpec
+
+    run = tmp_path / "run"
+    (run / "snapshots").mkdir(parents=True)
+    (run / "timing.json").write_text(json.dumps({"wall_s": 600.0, "cpu_s": 300.0}))
+    for g, w in ((3, 30.0), (7, 70.0), (9, 90.0)):
+        (run / "snapshots" / f"gen_{g:05d}.json").write_text(json.dumps(
+            {"snapshot": {"generation": g, "wall_s": w, "cpu_s": w / 2, "env_steps": 10 * g}}))
+    perf = {  # (J per case, ROP ratio per case) of each snapshot; rivals: dynwob-tuned 0.10 / 0.95, lqr 0.03 / 0.98
+        "gen 3": ([0.05, 0.05], [0.90, 0.90]),   # lower J, but at ROP 0.90 < 0.95 - 0.005
+        "gen 7": ([0.05, 0.11], [0.95, 0.96]),   # loses case 1; its IQM (0.08) wins at mean ROP 0.955
+        "gen 9": ([0.05, 0.06], [0.95, 0.95]),   # wins both cases against dynwob-tuned
+    }
+    rival = {"dynwob-tuned": ([0.10, 0.10], [0.95, 0.95]), "observer-lqr-tuned": ([0.03, 0.03], [0.98, 0.98])}
+
+    def fake_resolve(names, device):
+        return [PolicySpec(n, n) if n in rival else PolicySpec(n, "agent") for n in names]
+
+    def fake_run_suite(specs, plan, log=None):
+        out = []
+        for sp in specs:
+            js, rops = rival[sp.name] if sp.name in rival else perf[sp.name.split(" @ ")[1]]
+            out += _rows(sp.name, js, rops)
+        return out
+
+    monkeypatch.setattr(evaluation.plan, "resolve_policies", fake_resolve)
+    monkeypatch.setattr(evaluation.suites, "run_suite", fake_run_suite)
+    res = ttb.suite_time_to_beat([str(run)], "v0-test", log=lambda *a: None)
+    r = res["runs"][str(run)]
+    assert r["dynwob-tuned:beats"]["label"] == "gen 9" and r["dynwob-tuned:beats"]["wall_s"] == 90.0
+    assert r["dynwob-tuned:beats_iqm"]["label"] == "gen 7"
+    assert r["observer-lqr-tuned:beats"] is None and r["observer-lqr-tuned:beats_iqm"] is None
+    table = ttb.suite_table(res)
+    assert "gen 9: 90 s / 45 CPU s" in table and "never within 10.0 min (5.0 CPU-min)" in table
+
+
+@pytest.mark.slow
+def test_suite_time_to_beat_end_to_end(tmp_path, capsys):
+    """python -m evaluation.time_to_beat --suite: a tiny search's snapshots and the paper PI on the paper suite's
+    first case through the suite runner; the table names the subset; bad input is one error line."""
+    import evaluation.time_to_beat as ttb
+
+    run = tmp_path / "run"
+    assert tiny_run(run, 2) == 0
+    out = tmp_path / "ttb" / "v0"
+    assert ttb.main(["--suite", "paper", "--limit", "1", "--rivals", "pi", "--max-snapshots", "1", "--out", str(out),
+                     str(run)]) == 0
+    text = capsys.readouterr().out
+    assert "subset: the first 1 of the suite's 4 cases" in text and "rival pi: IQM J" in text
+    res = json.loads(out.with_suffix(".json").read_text())
+    assert res["runs"][str(run)]["scored"] == 1 and len(res["snapshots"]) == 1
+    assert (out.with_suffix(".md")).read_text() in text
+    assert ttb.main(["--suite", "v0-test", "--max-snapshots", "0", str(run)]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert err == ["python -m evaluation.time_to_beat: error: --max-snapshots = 0 is out of range; allowed: "
+                   "integer >= 1"]
+    assert ttb.main(["--suite", "v0-test", str(tmp_path)]) == 2
+    assert "no snapshots/gen_<G>.json" in capsys.readouterr().err
