@@ -1,7 +1,8 @@
 """An optimal-control reference J* per scenario (issue 18 item 1): ``python -m evaluation.optimal``.
 
 Given one known scenario (env id, WOB_ref, omega_ref, the reset seed, 100 s, the paper's on-bottom start or the
-off-bottom one of :mod:`drill_env.startup`) the search looks for the action sequence with the lowest J (eq. 5)
+off-bottom one of :mod:`drill_env.startup`; or a case of a benchmark suite, ``--suite``: its env kwargs and reset
+seed as ``evaluate.py --suite`` runs it) the search looks for the action sequence with the lowest J (eq. 5)
 whose ROP ratio is at least the best classical baseline's there. Every action goes through the env's own action map
 and actuators (``DrillString-v0``; the nominal ``DrillStringRig-v0``, whose slew limits and sensor delay make it
 another problem).
@@ -52,11 +53,13 @@ from .problem import (
     STARTS,
     VERIFY,
     Problem,
+    suite_problems,
 )
 from .replay import actor_of, startup_split
 from .search import Best, load_policy_file, solve
 
-__all__ = ["Problem", "CLASSICAL", "Cached", "lookup", "default_cache_dir", "missing_message", "PolicyActor",
+__all__ = ["Problem", "suite_problems", "CLASSICAL", "Cached", "lookup", "default_cache_dir", "missing_message",
+           "PolicyActor",
            "StartsActor", "SpecialistActor", "Best", "solve", "run", "cache_path", "code_fingerprint", "actor_of",
            "startup_split", "table", "build_parser", "main", "main_args", "load_policy_file", "CODE_FILES", "PROG",
            "KNOTS_S", "PAPER_WOBS", "REFINE_HORIZON_S", "REPO", "ROP_WEIGHT", "SIGMA_KNOTS", "SIGMA_SPECIALIST",

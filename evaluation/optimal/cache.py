@@ -5,7 +5,7 @@ from __future__ import annotations
 import hashlib
 import json
 import math
-from dataclasses import asdict, dataclass
+from dataclasses import dataclass
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -43,6 +43,11 @@ def code_fingerprint() -> str:
     return h.hexdigest()[:16]
 
 
+def _plain(x: Any) -> Any:
+    """``x`` as JSON gives it back (tuples as lists)."""
+    return json.loads(json.dumps(x))
+
+
 def cache_path(out: Path, problem: Problem, minutes: float, popsize: int | None,
                starts: tuple[str, ...] | None, search_seed: int | None = None) -> tuple[Path, dict[str, Any]]:
     """The cache file of a problem's search (named by :attr:`Problem.tag` and a key over ``settings``) and the
@@ -50,11 +55,12 @@ def cache_path(out: Path, problem: Problem, minutes: float, popsize: int | None,
     starts = STARTS[problem.env_id] if starts is None else starts
     files = {s: hashlib.sha256((REPO / s / "policy.json").read_bytes()).hexdigest()[:12]
              for s in starts if _is_agent(s)}
-    settings = {"problem": asdict(problem), "env_kwargs": problem.env_kwargs(), "minutes": float(minutes),
+    settings = {"problem": problem.as_dict(), "env_kwargs": problem.env_kwargs(), "minutes": float(minutes),
                 "popsize": popsize, "starts": list(starts), "start_files": files, "code": code_fingerprint(),
                 "knots_s": list(KNOTS_S), "rop_weight": ROP_WEIGHT,
                 "refine_horizon_s": REFINE_HORIZON_S, "verify": VERIFY,
                 "search_seed": problem.seed if search_seed is None else int(search_seed)}
+    settings = _plain(settings)  # as the JSON reads back (a suite case's friction factors: a list)
     key = hashlib.sha256(json.dumps(settings, sort_keys=True).encode()).hexdigest()[:12]
     return out / f"jstar_{problem.tag}_{key}.json", settings
 
@@ -103,7 +109,7 @@ def lookup(out: Path | str, problem: Problem) -> Cached | None:
         try:
             d = json.loads(f.read_text())
             st = d["settings"]
-            if st["problem"] != asdict(problem) or st["env_kwargs"] != problem.env_kwargs():
+            if st["problem"] != problem.as_dict() or st["env_kwargs"] != _plain(problem.env_kwargs()):
                 continue
             entries.append((d, f, st["code"] != code_fingerprint()))
         except (ValueError, KeyError, TypeError):

@@ -1,13 +1,14 @@
-"""J*'s problems (:class:`Problem`: one scenario, env id, WOB_ref, omega_ref, horizon and reset seed) and the
-search's constants; the method is in the package docstring (:mod:`evaluation.optimal`)."""
+"""J*'s problems (:class:`Problem`: one scenario, env id, WOB_ref, omega_ref, horizon and reset seed; or one case
+of a benchmark suite of :mod:`drill_env.protocol`) and the search's constants; the method is in the package
+docstring (:mod:`evaluation.optimal`)."""
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from drill_env import ENV_ID, RIG_ENV_ID
+from drill_env import ENV_ID, RIG_ENV_ID, RIG_V1_ENV_ID
 
 PAPER_WOBS = (100.0, 120.0, 140.0, 160.0)
 REPO = Path(__file__).resolve().parents[2]
@@ -19,7 +20,11 @@ CLASSICAL = ("observer-lqr-tuned", "dynwob-tuned", "pi-tuned", "observer-lqr", "
 STARTS: dict[str, tuple[str, ...]] = {
     ENV_ID: CLASSICAL + ("agents/pretrained/cmaes_v0_rop",),
     RIG_ENV_ID: CLASSICAL + ("agents/pretrained/cmaes_rig",),
+    RIG_V1_ENV_ID: CLASSICAL + ("agents/pretrained/cmaes_rig",),  # rig-test's id (the drive's anti-reverse)
 }
+#: The fields a suite case adds to a problem (left out of :meth:`Problem.as_dict` for the paper-WOB problems, so
+#: their cache keys stay what they were).
+CASE_FIELDS = ("suite", "case")
 #: Knot times (s) of the open-loop offsets; the offset is zero at the last knot and after it.
 KNOTS_S = (0.0, 0.05, 0.1, 0.2, 0.3, 0.5, 0.75, 1.0, 1.5, 2.0, 2.5, 3.0, 4.0, 5.0)
 #: Weight of the ROP shortfall in the fitness (a candidate below the floor is never taken as J*).
@@ -36,30 +41,75 @@ VERIFY = 12
 
 @dataclass(frozen=True)
 class Problem:
+    """A paper-WOB problem (env id, WOB_ref, omega_ref, horizon, reset seed, start), or with ``suite`` the case
+    ``case`` (its index) of that benchmark suite (:data:`drill_env.protocol.SUITES`): the case's env kwargs and
+    reset seed on ``env_id`` (:func:`suite_problems`), nothing pinned by the reset options."""
+
     env_id: str
     wob_kn: float
     rpm: float = 100.0
     t_end: float = 100.0
     seed: int = 0  #: the reset seed of the episode (the rig's sensor noise)
     startup: str = "on_bottom"  #: the env's start (:mod:`drill_env.startup`): the paper's or ``"off_bottom"``
+    suite: str = ""  #: a suite's name ('' for a paper-WOB problem)
+    case: int = -1  #: the index of the suite's case
 
     @property
     def tag(self) -> str:
-        """Short name of the problem in file names and tables: ``v0_100kN``, ``rig_120kN_off``."""
+        """Short name of the problem in file names and tables: ``v0_100kN``, ``rig_120kN_off``, ``v0-test_003``."""
+        if self.suite:
+            return f"{self.suite}_{self.case:03d}"
         env = "v0" if self.env_id == ENV_ID else "rig"
         return f"{env}_{self.wob_kn:g}kN_{self.rpm:g}rpm" + ("_off" if self.startup == "off_bottom" else "")
 
+    def as_dict(self) -> dict[str, Any]:
+        """The fields as a dict (the cache's and the results' ``problem``); a paper-WOB problem without
+        :data:`CASE_FIELDS`."""
+        d = asdict(self)
+        return d if self.suite else {k: v for k, v in d.items() if k not in CASE_FIELDS}
+
+    def protocol_case(self):
+        """The suite's :class:`drill_env.protocol.Case` (None for a paper-WOB problem)."""
+        if not self.suite:
+            return None
+        from drill_env.protocol import suite
+
+        return suite(self.suite).cases[self.case]
+
+    def scenario(self) -> tuple[float, float] | dict[str, Any]:
+        """The batched evaluator's scenario: WOB_ref and omega_ref pinned by the reset options, or for a suite case
+        no options (its env kwargs and reset seed, as ``evaluate.py --suite`` runs it)."""
+        return {} if self.suite else (self.wob_kn, self.rpm)
+
     def env_kwargs(self) -> dict[str, Any]:
-        kw: dict[str, Any] = {"wob_kn": self.wob_kn, "rpm": self.rpm, "t_end": self.t_end}
-        if self.startup != "on_bottom":  # the on-bottom kwargs stay the paper's (and the cache keys theirs)
-            kw["startup"] = self.startup
-        if self.env_id == RIG_ENV_ID:  # the nominal rig, its 20 ms sensor delay (as evaluate.py runs it)
+        if self.suite:
+            kw: dict[str, Any] = {**dict(self.protocol_case().env_kwargs), "t_end": self.t_end}
+        else:
+            kw = {"wob_kn": self.wob_kn, "rpm": self.rpm, "t_end": self.t_end}
+            if self.startup != "on_bottom":  # the on-bottom kwargs stay the paper's (and the cache keys theirs)
+                kw["startup"] = self.startup
+        if self.env_id == RIG_ENV_ID and not self.suite:  # the nominal rig, its 20 ms sensor delay
+            kw["randomize"] = None
+        if self.env_id in (RIG_ENV_ID, RIG_V1_ENV_ID):  # the 20 ms sensor delay in ticks (as evaluate.py runs it)
             from drill_env.env_config import EnvConfig
             from drill_env.presets import rig_sensor_delay_ticks
 
-            kw["randomize"] = None
             kw["sensor_delay_ticks"] = rig_sensor_delay_ticks(EnvConfig.control_dt)
         return kw
+
+
+def suite_problems(name: str, env_id: str | None = None, limit: int | None = None) -> list[Problem]:
+    """The problems of suite ``name``'s cases as ``evaluate.py --suite name [--env ID] [--limit N]`` runs them
+    (:func:`evaluation.suites.suite_plan`: the env id, the first N cases); WOB_ref / omega_ref are the case's
+    context, 0 for a randomized rig episode (drawn from its seed)."""
+    from drill_env.protocol import suite
+    from evaluation.suites import suite_plan
+
+    plan = suite_plan(name, env_id, limit)
+    index = {c.seed: i for i, c in enumerate(suite(name).cases)}
+    return [Problem(plan.env_id, c.context.wob_kn if c.context else 0.0, c.context.rpm if c.context else 0.0,
+                    float(c.env_kwargs.get("t_end", 100.0)), int(c.seed), suite=name, case=index[c.seed])
+            for c in plan.cases]
 
 
 def _is_agent(name: str) -> bool:

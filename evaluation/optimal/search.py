@@ -40,7 +40,7 @@ class Best:
 
 def _spec(problem: Problem, policy_cfg: dict[str, Any], floor: float) -> EvalSpec:
     pen = {"rop_shortfall": ROP_WEIGHT, "rop_floor": floor} if floor > 0 else {}
-    return EvalSpec(problem.env_id, problem.env_kwargs(), ((problem.wob_kn, problem.rpm),), policy_cfg, pen)
+    return EvalSpec(problem.env_id, problem.env_kwargs(), (problem.scenario(),), policy_cfg, pen)
 
 
 def _cma(x0: np.ndarray, sigma: float, seed: int, popsize: int | None):
@@ -174,7 +174,7 @@ def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = Non
                                                          popsize, pcfg, log, fixed, full_wall, cma_seed)
     finally:
         ev.close()
-    return {"problem": asdict(problem), "J_star": best.J, "rop_ratio": best.rop, "rop_floor": floor,
+    return {"problem": problem.as_dict(), "J_star": best.J, "rop_ratio": best.rop, "rop_floor": floor,
             "best_classical": best_classical, "starts": start_rows, "best": asdict(best),
             "knots_s": list(KNOTS_S), "search_seed": cma_seed, "generations": gens, "starts_wall_s": t_starts,
             "wall_s": time.monotonic() - t0}
