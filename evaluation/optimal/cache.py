@@ -12,7 +12,7 @@ from typing import Any
 
 from drill_env.files import atomic_write_text
 
-from .problem import KNOTS_S, REFINE_HORIZON_S, REPO, ROP_WEIGHT, STARTS, VERIFY, Problem, _is_agent
+from .problem import KNOTS_S, REFINE_HORIZON_S, REPO, ROP_WEIGHT, VERIFY, Problem, _is_agent
 from .replay import startup_split
 from .search import solve
 
@@ -52,7 +52,7 @@ def cache_path(out: Path, problem: Problem, minutes: float, popsize: int | None,
                starts: tuple[str, ...] | None, search_seed: int | None = None) -> tuple[Path, dict[str, Any]]:
     """The cache file of a problem's search (named by :attr:`Problem.tag` and a key over ``settings``) and the
     settings its entry must hold."""
-    starts = STARTS[problem.env_id] if starts is None else starts
+    starts = problem.starts() if starts is None else starts
     files = {s: hashlib.sha256((REPO / s / "policy.json").read_bytes()).hexdigest()[:12]
              for s in starts if _is_agent(s)}
     settings = {"problem": problem.as_dict(), "env_kwargs": problem.env_kwargs(), "minutes": float(minutes),

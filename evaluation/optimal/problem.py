@@ -22,6 +22,9 @@ STARTS: dict[str, tuple[str, ...]] = {
     RIG_ENV_ID: CLASSICAL + ("agents/pretrained/cmaes_rig",),
     RIG_V1_ENV_ID: CLASSICAL + ("agents/pretrained/cmaes_rig",),  # rig-test's id (the drive's anti-reverse)
 }
+#: The baselines with the paper's gains (Table 3), defined at its four WOBs only: no start of a suite case at
+#: another WOB (:meth:`Problem.starts`).
+PAPER_GAINS = ("pi", "dynwob")
 #: The fields a suite case adds to a problem (left out of :meth:`Problem.as_dict` for the paper-WOB problems, so
 #: their cache keys stay what they were).
 CASE_FIELDS = ("suite", "case")
@@ -75,6 +78,16 @@ class Problem:
         from drill_env.protocol import suite
 
         return suite(self.suite).cases[self.case]
+
+    def starts(self) -> tuple[str, ...]:
+        """The default starts (:data:`STARTS` of the env id); a suite case whose WOB_ref is not one of Table 3's
+        without :data:`PAPER_GAINS` (a randomized rig episode keeps them: their design is the env's nominal
+        120 kN one, as ``evaluate.py`` builds it)."""
+        s = STARTS[self.env_id]
+        if self.suite and self.protocol_case().context is not None and not any(
+                abs(self.wob_kn - w) < 1e-9 for w in PAPER_WOBS):
+            s = tuple(n for n in s if n not in PAPER_GAINS)
+        return s
 
     def scenario(self) -> tuple[float, float] | dict[str, Any]:
         """The batched evaluator's scenario: WOB_ref and omega_ref pinned by the reset options, or for a suite case

@@ -21,7 +21,6 @@ from .problem import (
     SIGMA_KNOTS,
     SIGMA_SPECIALIST,
     SPECIALIST_SHARE,
-    STARTS,
     VERIFY,
     Problem,
     _is_agent,
@@ -132,7 +131,7 @@ def solve(problem: Problem, minutes: float, starts: tuple[str, ...] | None = Non
     second search of the same episode is another seed."""
     t0 = time.monotonic()
     cma_seed = problem.seed if search_seed is None else int(search_seed)
-    starts = STARTS[problem.env_id] if starts is None else starts
+    starts = problem.starts() if starts is None else starts
     agent = next((s for s in starts if _is_agent(s)), None)
     agent_policy: DirectPolicy | None = load_policy_file(REPO / agent) if agent else None
     pcfg = agent_policy.config.to_dict() if agent_policy else {}

@@ -95,3 +95,14 @@ def test_suite_cli_refuses_what_the_suite_fixes():
     assert r.returncode == 2 and "--env" in one_line(r.stderr)
     r = run_main(O.main, "--limit", "3")
     assert r.returncode == 2 and "--limit needs --suite" in one_line(r.stderr)
+
+
+def test_starts_leave_out_the_paper_gains_off_table3():
+    v0 = O.suite_problems("v0-test")
+    assert all(p.wob_kn not in (100.0, 120.0, 140.0, 160.0) for p in v0)
+    assert all(p.starts() == tuple(n for n in O.STARTS[ENV_ID] if n not in ("pi", "dynwob")) for p in v0)
+    assert O.Problem(ENV_ID, 110.0).starts() == O.STARTS[ENV_ID]  # a paper-WOB problem: unchanged
+    rig = O.suite_problems("rig-test", None, 1)
+    assert all(p.starts() == O.STARTS[RIG_V1_ENV_ID] for p in rig)  # randomized (nominal 120 kN design), nominal
+    paper = O.suite_problems("paper")
+    assert all(p.starts() == O.STARTS[ENV_ID] for p in paper)
