@@ -14,6 +14,9 @@ from collections.abc import Iterable, Mapping
 
 #: How much ROP ratio a winner may give up against its rival.
 ROP_TOLERANCE = 0.005
+#: Issue 16's targets for the best agent that passes, as ratios of J to the best classical rival's: per case and
+#: on the IQM over the set on ``v0-test``; on the randomized set's mean and per nominal WOB on ``rig-test``.
+TARGETS = {"v0-test": {"case": 0.8, "iqm": 0.6}, "rig-test": {"randomized mean": 0.5, "nominal": 0.8}}
 
 
 def wins(j: float, rop: float, rival_j: float, rival_rop: float, tol: float = ROP_TOLERANCE) -> bool:
@@ -50,4 +53,4 @@ def passes_every_case(agent: Mapping[str, Mapping], rivals: Mapping[str, Mapping
     return bool(w) and all(w.values())
 
 
-__all__ = ["ROP_TOLERANCE", "wins", "best_rival", "wins_per_case", "passes_every_case"]
+__all__ = ["ROP_TOLERANCE", "TARGETS", "wins", "best_rival", "wins_per_case", "passes_every_case"]

@@ -89,6 +89,62 @@ def _problems(args) -> list[Problem]:
     return suite_problems(args.suite, args.env[0] if args.env else None, args.limit)
 
 
+RIVAL = "observer-lqr-tuned"
+
+
+def _pct(x: float) -> str:
+    return f"{100 * x:.3f}" if math.isfinite(x) else "--"
+
+
+def _classical_j(r: dict[str, Any]) -> dict[str, float]:
+    return {k: v["J"] for k, v in r["starts"].items() if v.get("classical", True)}
+
+
+def target_table(results: list[dict[str, Any]]) -> str:
+    """The suite cases' J* against issue 16's targets (:data:`evaluation.wins.TARGETS`): per case the target line
+    (the factor x the best classical start's J) beside J*, and on the set (IQM on v0-test, the randomized mean on
+    rig-test) the factor x the best classical on that statistic. '' without suite cases. "target < J*": no
+    action sequence the search found meets it (J* is an upper bound: not a proof that none does)."""
+    from evaluation.suites import iqm
+    from evaluation.wins import TARGETS
+
+    rs = [r for r in results if r["problem"].get("suite") in TARGETS]
+    if not rs:
+        return ""
+    lines = [f"| case | J* % | `{RIVAL}` J % | J* / it | best classical, J % | target | target J % | target < J* |",
+             "|---|---:|---:|---:|---|---|---:|---|"]
+
+    def row(label, js, jr, bc, bj, name, f):
+        if f is None:  # a randomized episode: the target is on the set's mean
+            tgt = "-- | -- | --"
+        else:
+            tgt = f"{f:g} x {name} | {_pct(f * bj)} | {'yes' if f * bj < js else 'no'}"
+        lines.append(f"| {label} | {_pct(js)} | {_pct(jr)} | {js / jr:.3f} | `{bc}` {_pct(bj)} | {tgt} |")
+
+    for name in dict.fromkeys(r["problem"]["suite"] for r in rs):
+        tg = TARGETS[name]
+        sets: dict[str, list[dict[str, Any]]] = {}
+        for r in (r for r in rs if r["problem"]["suite"] == name):
+            c = Problem(**r["problem"]).protocol_case()
+            blk = "randomized" if c.context is None else ("nominal" if r["problem"]["env_id"] != ENV_ID else "case")
+            sets.setdefault(blk, []).append(r)
+            bc = r["best_classical"]
+            row(c.label, r["J_star"], _classical_j(r).get(RIVAL, math.nan), bc, _classical_j(r)[bc], "its J",
+                tg.get(blk))
+        for blk, stat, fn in (("case", "iqm", iqm), ("randomized", "randomized mean", lambda x: sum(x) / len(x))):
+            group = sets.get(blk, [])
+            if stat not in tg or not group:
+                continue
+            names = set.intersection(*(set(_classical_j(r)) for r in group))
+            per = {n: fn([_classical_j(r)[n] for r in group]) for n in names}
+            bc = min(per, key=per.get)
+            what = "IQM" if stat == "iqm" else "mean"
+            label = f"**{what} over the {len(group)} {'cases' if blk == 'case' else 'episodes'}**"
+            row(label, fn([r["J_star"] for r in group]), per.get(RIVAL, math.nan), bc, per[bc], f"its {what}",
+                tg[stat])
+    return "\n".join(lines)
+
+
 def main_args(args) -> int:
     for name, v, lo in (("--minutes", args.minutes, 0.0), ("--t-end", args.t_end, 0.0), ("--rpm", args.rpm, 0.0)):
         if not (math.isfinite(v) and v > lo):
@@ -122,6 +178,9 @@ def main_args(args) -> int:
     if bar is not None:
         bar.close()
     print(table(results))
+    targets = target_table(results)
+    if targets:
+        print("\n" + targets)
     return 0
 
 

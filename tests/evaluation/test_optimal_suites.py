@@ -106,3 +106,35 @@ def test_starts_leave_out_the_paper_gains_off_table3():
     assert all(p.starts() == O.STARTS[RIG_V1_ENV_ID] for p in rig)  # randomized (nominal 120 kN design), nominal
     paper = O.suite_problems("paper")
     assert all(p.starts() == O.STARTS[ENV_ID] for p in paper)
+
+
+def _fake(p: O.Problem, j_star: float, j_lqr: float, j_dyn: float) -> dict:
+    return {"problem": p.as_dict(), "J_star": j_star, "best_classical": "observer-lqr-tuned" if j_lqr < j_dyn
+            else "dynwob-tuned", "starts": {"observer-lqr-tuned": {"J": j_lqr, "classical": True},
+                                            "dynwob-tuned": {"J": j_dyn, "classical": True},
+                                            "agents/pretrained/cmaes_rig": {"J": 0.001, "classical": False}}}
+
+
+def test_target_table_lines_and_verdicts():
+    """The target line is the factor of evaluation.wins.TARGETS times the best classical start's J (per case) or
+    statistic (on the set); 'yes' when it lies below J*. An agent start never is the rival."""
+    from evaluation.optimal.cli import target_table
+    from evaluation.suites import iqm
+
+    v0 = O.suite_problems("v0-test")
+    res = [_fake(p, 0.020, 0.021, 0.05) for p in v0[:17]] + [_fake(v0[17], 0.010, 0.030, 0.05)]
+    t = target_table(res).splitlines()
+    assert len(t) == 2 + 18 + 1
+    assert t[2].endswith("| 0.8 x its J | 1.680 | yes |") and "`observer-lqr-tuned` 2.100" in t[2]
+    assert t[19].endswith("| 0.8 x its J | 2.400 | no |")
+    lqr_iqm = iqm([0.021] * 17 + [0.030])
+    assert "IQM over the 18 cases" in t[20] and f"| {100 * 0.6 * lqr_iqm:.3f} | yes |" in t[20]
+    rig = O.suite_problems("rig-test", None, 2)
+    res = [_fake(rig[0], 0.05, 0.10, 0.30), _fake(rig[1], 0.05, 0.02, 0.01)] + [_fake(p, 0.03, 0.031, 0.05)
+                                                                               for p in rig[2:]]
+    t = target_table(res).splitlines()
+    assert t[2].endswith("| -- | -- | -- |")
+    assert t[4].endswith("| 0.8 x its J | 2.480 | yes |")  # nominal 100 kN
+    assert "mean over the 2 episodes" in t[-1] and "`observer-lqr-tuned` 6.000" in t[-1]
+    assert t[-1].endswith("| 0.5 x its mean | 3.000 | yes |")
+    assert target_table([_fake(O.Problem(ENV_ID, 120.0), 0.02, 0.021, 0.05)]) == ""
