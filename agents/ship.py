@@ -20,6 +20,7 @@ from pathlib import Path
 
 from agents.rundir import RunPaths
 from drill_env.cli import EXIT_BAD_INPUT, CLIError, OneLineErrorParser, print_error
+from drill_env.files import temp_folder
 
 
 def _check_name(name: str) -> None:
@@ -66,7 +67,7 @@ def ship(run_dir: Path, name: str, final: bool = False, root: Path | None = None
         raise CLIError(f"{dest} is a file, not a shipped folder")
     files = _files(run, final)
     root.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=f".{name}.", dir=root))
+    tmp = temp_folder(root, prefix=f".{name}.")
     old = None
     try:
         for target, src in files.items():

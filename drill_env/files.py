@@ -112,6 +112,14 @@ def _umask() -> int:
     return mask
 
 
+def temp_folder(parent: Path, prefix: str) -> Path:
+    """A new temporary folder in ``parent`` with the usual folder permissions (``mkdtemp`` makes 0700), to be
+    renamed onto a result folder (a shipped agent) once it is complete."""
+    tmp = Path(tempfile.mkdtemp(prefix=prefix, dir=parent))
+    os.chmod(tmp, 0o777 & ~_umask())
+    return tmp
+
+
 def _temp_beside(path: Path) -> Path:
     fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}")
     os.close(fd)

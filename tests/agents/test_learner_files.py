@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import csv
 import json
+import os
 import pickle
 import shutil
 import zipfile
@@ -146,6 +147,9 @@ def test_ship_swaps_the_folder_in_whole_and_refuses_a_taken_name(cmaes_run, tmp_
     sac = _sb3_run(tmp_path / "sac_run")
     d = ship(sac, "agent", root=dest_root)
     assert sorted(p.name for p in d.iterdir()) == ["best.json", "command.txt", "config.yml", "model.zip"]
+    umask = os.umask(0o022)
+    os.umask(umask)
+    assert d.stat().st_mode & 0o777 == 0o777 & ~umask  # the usual folder mode, not mkdtemp's 0700
     with pytest.raises(CLIError, match="already exists; pass --force"):
         ship(cmaes_run, "agent", root=dest_root)
     d = ship(cmaes_run, "agent", root=dest_root, force=True)
