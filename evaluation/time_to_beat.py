@@ -321,14 +321,13 @@ def suite_time_to_beat(runs: list[str], suite_name: str, limit: int | None = Non
     from evaluation.suites import run_suite, suite_plan, verdict
 
     plan = suite_plan(suite_name, env_id, limit)
-    snaps_of = {}
-    for r in runs:
-        snaps_of[r] = thin(snapshots(r), max_snapshots)
-    allsnaps = [s for r in runs for s in snaps_of[r]]
+    found = {r: snapshots(r) for r in runs}
+    allsnaps = [s for r in runs for s in thin(found[r], max_snapshots)]
     specs = resolve_policies(list(rivals) + [str(s.path) for s in allsnaps], "cpu")
+    keyed = {}
     for spec, s in zip(specs[len(rivals):], allsnaps, strict=True):
         spec.name = f"{s.run} @ {s.label}"
-    keyed = {spec.name: s for spec, s in zip(specs[len(rivals):], allsnaps, strict=True)}
+        keyed[spec.name] = s
     rows = run_suite(specs, plan, log=log)
     out = {"plan": plan.as_dict(), "rivals": {}, "snapshots": [], "runs": {}}
     per_snap = {name: {"run": s.run, "label": s.label, "wall_s": s.wall_s, "cpu_s": s.cpu_s,
@@ -361,7 +360,7 @@ def suite_time_to_beat(runs: list[str], suite_name: str, limit: int | None = Non
     out["snapshots"] = list(per_snap.values())
     for r in runs:
         mine = [per_snap[n] for n, s in keyed.items() if s.run == r]
-        out["runs"][r] = {"snapshots": len(snapshots(r)), "scored": len(mine), "budget": run_budget_s(r)}
+        out["runs"][r] = {"snapshots": len(found[r]), "scored": len(mine), "budget": run_budget_s(r)}
         for rival in rivals:
             for key in ("beats", "beats_iqm"):
                 hit = next((m for m in mine if m[rival].get(key)), None)
@@ -411,12 +410,12 @@ def suite_table(res: dict) -> str:
 
 def main(argv=None) -> int:
     """``python -m evaluation.time_to_beat --suite NAME RUN ...``: the post-hoc time to beat on a suite."""
-    import argparse
     import json
 
-    from drill_env.cli import CLIError, guarded_main
+    from drill_env.cli import CLIError, OneLineErrorParser, guarded_main
+    from drill_env.files import atomic_write_text, check_output_file
 
-    p = argparse.ArgumentParser(prog="python -m evaluation.time_to_beat", description=main.__doc__)
+    p = OneLineErrorParser(prog="python -m evaluation.time_to_beat", description=main.__doc__)
     p.add_argument("runs", nargs="+", metavar="RUN", help="run folders (cmaes with snapshots/, or SB3 with "
                    "checkpoints/ and eval_progress.csv)")
     p.add_argument("--suite", required=True, choices=("v0-test", "rig-test", "paper", "v0-ood"))
@@ -430,6 +429,7 @@ def main(argv=None) -> int:
     def run(args) -> int:
         if args.max_snapshots is not None and args.max_snapshots < 1:
             raise CLIError(f"--max-snapshots = {args.max_snapshots} is out of range; allowed: integer >= 1")
+        out = None if args.out is None else check_output_file(Path(args.out).with_suffix(".md"), "--out")
         try:
             res = suite_time_to_beat(args.runs, args.suite, args.limit, args.max_snapshots, tuple(args.rivals),
                                      args.env)
@@ -437,11 +437,10 @@ def main(argv=None) -> int:
             raise CLIError(str(exc)) from None
         table = suite_table(res)
         print(table)
-        if args.out:
-            out = Path(args.out)
+        if out is not None:  # checked before the suite ran: a bad --out costs no evaluation
             out.parent.mkdir(parents=True, exist_ok=True)
-            out.with_suffix(".md").write_text(table)
-            out.with_suffix(".json").write_text(json.dumps(res, indent=1, default=str) + "\n")
+            atomic_write_text(out, table)
+            atomic_write_text(out.with_suffix(".json"), json.dumps(res, indent=1, default=str) + "\n")
         return 0
 
     return guarded_main(p.prog, run, p.parse_args(argv))

@@ -8,6 +8,7 @@ import pytest
 
 from evaluation.time_to_beat import Progress, best_ratio, first_beat, read_progress
 from tests.agents.test_cmaes import TINY, tiny_run
+from tests.conftest import run_main
 
 TARGETS = {100.0: 0.05, 120.0: 0.06}
 
@@ -210,3 +211,18 @@ def test_suite_time_to_beat_end_to_end(tmp_path, capsys):
                    "integer >= 1"]
     assert ttb.main(["--suite", "v0-test", str(tmp_path)]) == 2
     assert "no snapshots/gen_<G>.json" in capsys.readouterr().err
+
+
+def test_suite_cli_refuses_a_bad_out_or_flag_in_one_line_before_any_evaluation(tmp_path, monkeypatch):
+    import evaluation.time_to_beat as ttb
+
+    def no_run(*a, **k):
+        raise AssertionError("the suite must not run")
+
+    monkeypatch.setattr(ttb, "suite_time_to_beat", no_run)
+    (tmp_path / "file").write_text("x")
+    for argv, why in ((["--out", tmp_path / "file" / "t"], "--out "), (["--suite", "bogus"], "argument --suite")):
+        p = run_main(ttb.main, "--suite", "v0-test", *argv, tmp_path)
+        err = p.stderr.strip().splitlines()
+        assert p.returncode == 2 and len(err) == 1, p.stderr  # one line, no usage block, no traceback
+        assert err[0].startswith(f"python -m evaluation.time_to_beat: error: {why}"), err
