@@ -224,6 +224,9 @@ def optimize(args) -> int:
     n_trials = int(args.optimize)
     if n_trials < 1:
         raise CLIError(f"--optimize = {n_trials} is out of range; allowed: integer >= 1")
+    n_seeds = int(args.optimize_seeds)
+    if n_seeds < 1:  # before the study or its folder exist
+        raise CLIError(f"--optimize-seeds = {n_seeds} is out of range; allowed: integer >= 1")
     if args.resume:
         raise CLIError("--optimize resumes its own study from --run-dir; not with --resume")
     root = Path(args.run_dir or f"runs/{args.algo}_optimize")
@@ -236,9 +239,6 @@ def optimize(args) -> int:
         direction="minimize", sampler=optuna.samplers.TPESampler(seed=int(base.get("seed") or 0)),
         pruner=optuna.pruners.MedianPruner(n_startup_trials=3, n_warmup_steps=2 * int(base["eval_freq"])))
     done = [t for t in study.trials if t.state in (optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED)]
-    n_seeds = int(getattr(args, "optimize_seeds", 1) or 1)
-    if n_seeds < 1:
-        raise CLIError(f"--optimize-seeds = {n_seeds} is out of range; allowed: integer >= 1")
     seed0 = int(base.get("seed") or 0)
     if not study.trials:
         study.enqueue_trial(base_values(base), user_attrs={"reference": "the base config"})

@@ -11,6 +11,7 @@ import yaml
 import train
 from agents.config import load_hyperparams
 from agents.sb3.optimize import SEARCH_SPACE, apply
+from tests.conftest import run_main
 
 
 def _args(run, n):
@@ -100,3 +101,13 @@ def test_a_trials_value_is_the_worst_of_its_seeds_and_trial_0_is_the_base(tmp_pa
     assert [t.value for t in study.trials] == [pytest.approx(0.2)] * 2  # the worst seed, not the mean / best
     ref = opt.base_values(yaml.safe_load((run / opt.BASE_CONFIG).read_text()))
     assert ref and {k: study.trials[0].params[k] for k in ref} == ref
+
+
+@pytest.mark.parametrize("k", ["0", "-1"])
+def test_optimize_seeds_below_one_is_refused_before_the_study_exists(tmp_path, k):
+    run = tmp_path / "study"
+    p = run_main(train.main, "--algo", "ppo", "--run-dir", run, "--optimize", "2", "--optimize-seeds", k,
+                 "--no-progress")
+    assert p.returncode == 2 and p.stderr.strip().splitlines() == [
+        f"train.py: error: --optimize-seeds = {k} is out of range; allowed: integer >= 1"], p.stderr
+    assert not run.exists()  # no study, no base config
