@@ -39,6 +39,20 @@ def test_selection_env_kwargs_and_seeds():
         P.selection_cases("v0-test")
 
 
+def _replay_best_on_selection_seeds(run, env_id: str, n: int, **env_kwargs) -> tuple[float, set[float]]:
+    """(mean J, drawn WOB_refs kN) of the run's best model replayed one episode per selection seed (the first
+    ``n``), 100 s, on ``env_id`` with its env kwargs and ``env_kwargs``: what the selection callback scored."""
+    from agents.loading import load_agent
+
+    agent = load_agent(run / "best_model.zip")
+    env = gym.make(env_id, **{**agent.env_kwargs, **env_kwargs, "t_end": 100.0})
+    js, wobs = [], set()
+    for s in P.SELECTION_SEEDS.seeds(n):
+        js.append(episode_metrics(run_episode(env, agent.policy, seed=s))["J"])
+        wobs.add(float(env.unwrapped.scenario.wob_kn))
+    return float(np.mean(js)), wobs
+
+
 def test_train_selects_on_selection_seeds(tmp_path, capsys):
     run = tmp_path / "run"
     rc = train.main(["--algo", "sac", "--env-kwargs", "randomize=train", "t_end=2", "--params",
@@ -50,16 +64,8 @@ def test_train_selects_on_selection_seeds(tmp_path, capsys):
     best = json.loads((run / "best.json").read_text())
     with np.load(run / "evaluations.npz") as ev:
         assert ev["ep_lengths"].shape == (2, 3)
-    from agents.loading import load_agent
-
-    agent = load_agent(run / "best_model.zip")
-    env = gym.make(P.V0_ID, **{**agent.env_kwargs, "randomize": "train", "t_end": 100.0})
-    js, wobs = [], set()
-    for s in P.SELECTION_SEEDS.seeds(3):
-        tr = run_episode(env, agent.policy, seed=s)
-        js.append(episode_metrics(tr)["J"])
-        wobs.add(float(env.unwrapped.scenario.wob_kn))
-    assert best["J"] == pytest.approx(float(np.mean(js)), rel=1e-12)
+    j, wobs = _replay_best_on_selection_seeds(run, P.V0_ID, 3, randomize="train")
+    assert best["J"] == pytest.approx(j, rel=1e-12)
     assert wobs <= set(P.TRAINING_GRID.wob_kn)
 
 
@@ -93,17 +99,9 @@ def test_rig_v1_section_selects_on_env_random_selection_seeds(tmp_path):
     cfg = yaml.safe_load((run / "config.yml").read_text())
     assert cfg["selection"] == "env-random" and cfg["env_kwargs"]["wob_penalty"] == 1.0
     best = json.loads((run / "best.json").read_text())
-    from agents.loading import load_agent
-
-    agent = load_agent(run / "best_model.zip")
-    env = gym.make(RIG_V1_ENV_ID, **{**agent.env_kwargs, "t_end": 100.0})
-    js, wobs = [], set()
-    for s in P.SELECTION_SEEDS.seeds(3):
-        tr = run_episode(env, agent.policy, seed=s)
-        js.append(episode_metrics(tr)["J"])
-        wobs.add(float(env.unwrapped.scenario.wob_kn))
+    j, wobs = _replay_best_on_selection_seeds(run, RIG_V1_ENV_ID, 3)
     # the callback ran them on the native vector env (float32 batched inference): equal to ~1e-7, not bitwise
-    assert best["J"] == pytest.approx(float(np.mean(js)), rel=1e-6)
+    assert best["J"] == pytest.approx(j, rel=1e-6)
     lo, hi = RIG_RANDOMIZE["wob_kn"]
     assert len(wobs) == 3 and all(lo <= w <= hi for w in wobs)
     timing = json.loads((run / "timing.json").read_text())
